@@ -1,0 +1,26 @@
+"""jerkocp: jerk-optimal robot joint motion planning.
+
+Cubic-spline joint trajectories on a time grid whose global jerk (the integral of
+squared jerk) is minimised exactly in O(n), and the same problem with velocity,
+acceleration, jerk, position and torque limits as a CasADi/Ipopt NLP.
+See ``docs/`` and the paper (Lupu & Negroiu) for the mathematics.
+"""
+
+from . import laws, paper
+from ._closed_form import JerkPlanner, minimize_jerk, minimize_jerk_dense
+from ._spline import ClampedCubicSpline
+from .exceptions import InfeasibleError, JerkOCPError, SolverError
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ClampedCubicSpline",
+    "minimize_jerk",
+    "minimize_jerk_dense",
+    "JerkPlanner",
+    "laws",
+    "paper",
+    "JerkOCPError",
+    "InfeasibleError",
+    "SolverError",
+]

@@ -1,0 +1,503 @@
+"""The jerk-optimal spline on a fixed grid: the O(n) projection and the paper's dense route.
+
+A C2 cubic spline is a triple integrator driven by a piecewise-constant jerk ``u_i``.
+With the interior node positions free, section 5's problem is to choose the initial
+acceleration ``alpha_1`` (free, or fixed) and the jerks ``u`` minimising
+``sum u_i^2 h_i`` subject to linear end (and via) conditions. The optimal jerk is a
+combination of the conditions' representers averaged over each interval, so the
+whole solution costs a handful of O(n) sums and a tiny dense system (MATH.md, "the
+optimum as a projection"). The paper's own route, eqs. (23)-(31), forms ``K^{-1}``
+densely; it is kept as :func:`minimize_jerk_dense` for cross-checks and benchmarks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._grid import as_array, as_joint_values, as_times
+from ._spline import ClampedCubicSpline, jerk_of_accelerations, rhs, stiffness_banded
+
+__all__ = ["minimize_jerk", "minimize_jerk_dense", "JerkPlanner"]
+
+
+# ----------------------------------------------------------------------------------------
+# the projection, in normalised time sigma = (t - t_1) / T in [0, 1]
+# ----------------------------------------------------------------------------------------
+def _kernel_means(s, hn, tau, order):
+    """Mean over each interval of ``(tau - sigma)_+^order / order!``.
+
+    Written as ``(d / h) * sum_j a^j b^(order-j) / (order+1)!`` with ``a, b`` the
+    clipped distances from ``tau`` back to the interval ends and ``d = a - b``, so that
+    no cancellation occurs for short steps.
+    """
+    if tau >= 1.0:  # the end conditions: every interval lies wholly before tau
+        a = 1.0 - s[:-1]
+        b = 1.0 - s[1:]
+        if order == 0:
+            return np.ones_like(a)
+        if order == 1:
+            a += b
+            a *= 0.5
+            return a
+        out = a * a
+        a *= b
+        out += a
+        b *= b
+        out += b
+        out *= 1.0 / 6.0
+        return out
+    a = np.clip(tau - s[:-1], 0.0, None)
+    d = np.minimum(hn, a)
+    b = a - d
+    if order == 0:
+        poly = np.ones_like(a)
+    elif order == 1:
+        poly = a + b
+    else:
+        poly = a * a + a * b + b * b
+    return (d / hn) * poly / _FACT[order + 1]
+
+
+_FACT = (1.0, 1.0, 2.0, 6.0)
+
+
+class _Projection:
+    """Grid data of the optimum: interval means of the condition representers and
+    the small KKT matrix. Conditions, in order: position and velocity at the end,
+    acceleration at the end (when fixed), then one position per via time."""
+
+    def __init__(self, t, fix_start, fix_end, via_times=()):
+        self.t = t
+        self.T = float(t[-1] - t[0])
+        s = (t - t[0]) / self.T
+        s[-1] = 1.0
+        hn = np.diff(s)
+        self.hn = hn
+        self.fix_start, self.fix_end = fix_start, fix_end
+        rows, g = [_kernel_means(s, hn, 1.0, 2), _kernel_means(s, hn, 1.0, 1)], [0.5, 1.0]
+        if fix_end:
+            rows.append(np.ones_like(hn))
+            g.append(1.0)
+        self.via_tau = np.asarray([(tv - t[0]) / self.T for tv in via_times], dtype=float)
+        for tau in self.via_tau:
+            rows.append(_kernel_means(s, hn, tau, 2))
+            g.append(0.5 * tau * tau)
+        self.M = np.array(rows)  # (m, n-1)
+        self.g = np.array(g)
+        m = self.M.shape[0]
+        gram = (self.M * hn) @ self.M.T
+        if fix_start:
+            kkt = gram
+        else:
+            kkt = np.zeros((m + 1, m + 1))
+            kkt[:m, :m] = gram
+            kkt[:m, m] = kkt[m, :m] = self.g
+        self.kkt = kkt
+        self.kkt_pinv = np.linalg.pinv(kkt, rcond=1e-13)
+        unknowns = hn.size + (0 if fix_start else 1)
+        self.overdetermined = unknowns < kkt.shape[0] - (0 if fix_start else 1)
+
+    def solve(self, q1, qn, v1, vn, a1=None, an=None, via_q=None):
+        """Optimal (alpha_1, u) in normalised units for columns of boundary data.
+
+        Each argument has shape (k,) (k columns: joints, or basis directions).
+        Returns ``alpha1`` (k,) and ``u`` (n-1, k).
+        """
+        T = self.T
+        v1n, vnn = v1 * T, vn * T
+        r = [qn - q1 - v1n, vnn - v1n]
+        if self.fix_end:
+            r.append(an * T * T)
+        for i, tau in enumerate(self.via_tau):
+            r.append(via_q[i] - q1 - v1n * tau)
+        r = np.array(r, dtype=float)  # (m, k)
+        if self.fix_start:
+            a1n = a1 * T * T
+            r -= np.outer(self.g, a1n)
+            lam = self.kkt_pinv @ r
+            residual = self.kkt @ lam - r
+        else:
+            rhs_ = np.vstack([r, np.zeros((1, r.shape[1]))])
+            sol = self.kkt_pinv @ rhs_
+            residual = self.kkt @ sol - rhs_
+            lam, a1n = sol[:-1], sol[-1]
+        scale = 1.0 + np.max(np.abs(r))
+        if np.max(np.abs(residual), initial=0.0) > 1e-8 * scale:
+            raise ValueError(
+                "the boundary conditions, fixed accelerations and via points over-determine "
+                f"the spline on this grid of {self.t.size} nodes: add nodes to `times`."
+            )
+        u = self.M.T @ lam  # (n-1, k)
+        return a1n, u
+
+
+def _integrate(t, q1, v1, a1, u):
+    """Exact integration of the triple integrator with piecewise-constant jerk ``u``.
+
+    All arguments are in real units; ``q1, v1, a1`` are (k,) and ``u`` is (n-1, k).
+    Returns the PPoly coefficients ``c`` (4, n-1, k) in powers of ``t - t_i``
+    (``c = [u/6, alpha_i/2, v_i, q_i]``) and the last node's (q, v, alpha).
+    """
+    h = np.diff(t)[:, None]
+    k = u.shape[1]
+    c = np.empty((4, t.size - 1, k))
+    jerk6, acc2, vel, pos = c
+    np.multiply(u, 1.0 / 6.0, out=jerk6)
+    du = u * h  # alpha_{i+1} - alpha_i
+    acc2[0] = a1
+    np.cumsum(du[:-1], axis=0, out=acc2[1:])
+    acc2[1:] += a1  # alpha_i
+    a_end = acc2[-1] + du[-1]
+    # v_{i+1} - v_i = h (alpha_i + du/2)
+    inc = 0.5 * du
+    inc += acc2
+    inc *= h
+    vel[0] = v1
+    np.cumsum(inc[:-1], axis=0, out=vel[1:])
+    vel[1:] += v1
+    v_end = vel[-1] + inc[-1]
+    # q_{i+1} - q_i = h (v_i + h (alpha_i / 2 + du / 6))
+    np.multiply(du, 1.0 / 6.0, out=inc)
+    inc += 0.5 * acc2
+    inc *= h
+    inc += vel
+    inc *= h
+    pos[0] = q1
+    np.cumsum(inc[:-1], axis=0, out=pos[1:])
+    pos[1:] += q1
+    q_end = pos[-1] + inc[-1]
+    acc2 *= 0.5
+    return c, (q_end, v_end, a_end)
+
+
+def _spline_from_projection(t, proj, a1n, u_n, q1, v1, scalar):
+    T = proj.T
+    c, _ = _integrate(t, q1, v1, a1n / T**2, u_n / T**3)
+    if scalar:
+        c = c[..., 0]
+    return ClampedCubicSpline.construct_fast(c, t, True, 0)
+
+
+def _as_via(via, t, n_dof):
+    """Validate ``via``: a sequence of (time, position) with time strictly inside the span."""
+    if via is None:
+        return (), None
+    try:
+        items = list(via)
+    except TypeError:
+        raise TypeError("`via` must be a sequence of (time, position) pairs.") from None
+    times, qs = [], []
+    for k, item in enumerate(items):
+        try:
+            tv, qv = item
+        except (TypeError, ValueError):
+            raise ValueError(f"`via[{k}]` must be a (time, position) pair.") from None
+        tv = as_array(tv, f"via[{k}] time")
+        if tv.ndim != 0 or not np.isfinite(tv):
+            raise ValueError(f"`via[{k}]` time must be a finite scalar.")
+        tv = float(tv)
+        if not t[0] < tv < t[-1]:
+            raise ValueError(
+                f"`via[{k}]` time {tv!r} must lie strictly inside the span "
+                f"({t[0]!r}, {t[-1]!r})."
+            )
+        qv = as_joint_values(n_dof, **{f"via[{k}] position": qv})
+        times.append(tv)
+        qs.append(next(iter(qv.values.values())))
+    if len(set(times)) != len(times):
+        raise ValueError("`via` times must be distinct.")
+    return tuple(times), np.array(qs)
+
+
+def minimize_jerk(times, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None,
+                  *, via=None):
+    """The jerk-optimal clamped cubic spline on a given grid, in O(n).
+
+    Minimises the global jerk ``J`` of eq. (12) over the interior node positions
+    (section 5, eqs. 25-31) with the end positions and velocities given. The
+    solution is computed as a projection (MATH.md): a tiny dense system built
+    from O(n) sums, then exact integration of the optimal piecewise-constant jerk.
+
+    Parameters
+    ----------
+    times : array_like, shape (n,)
+        Strictly increasing node times in seconds, n >= 2, any spacing.
+    q_start, q_end : float or array_like, shape (n_dof,)
+        End positions (rad or m). Per-joint arrays give a spline with a joint axis.
+    v_start, v_end : float or array_like, optional
+        End velocities (default 0).
+    a_start, a_end : float or array_like, optional
+        End accelerations. ``None`` (default) leaves an end acceleration free, as in
+        the paper; with both zero the optimum converges to the minimum-jerk
+        quintic, ``J -> 720 dq^2 / T^5``.
+    via : sequence of (time, position), optional
+        Positions to pass through at times strictly inside the span (not only at nodes).
+
+    Returns
+    -------
+    ClampedCubicSpline
+        Positions (n,) or (n, n_dof). ``jerk_cost`` is the optimal ``J``.
+
+    Raises
+    ------
+    ValueError
+        For a bad grid or boundary data, or conditions that over-determine a short grid.
+    TypeError
+        For non-numeric input.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jerkocp import minimize_jerk
+    >>> s = minimize_jerk(np.linspace(0.0, 2.0, 101), 0.2, 0.8)
+    >>> round(s.jerk_cost, 10)
+    1.3501125004
+    >>> round(minimize_jerk([0.0, 2.0], 0.2, 0.8).jerk_cost, 6)  # two nodes: the cubic law
+    1.62
+    """
+    t = as_times(times)
+    jd = as_joint_values(q_start=q_start, q_end=q_end, v_start=v_start, v_end=v_end,
+                         a_start=a_start, a_end=a_end)
+    via_times, via_q = _as_via(via, t, None if jd.scalar else jd.n_dof)
+    if via_q is not None and via_q.shape[1] != jd.n_dof:
+        if jd.scalar:
+            jd = as_joint_values(via_q.shape[1], **{k: v for k, v in jd.values.items()})
+        else:
+            raise ValueError(
+                f"`via` positions have {via_q.shape[1]} joints but the boundary data "
+                f"has {jd.n_dof}."
+            )
+        jd.scalar = False
+    v = jd.values
+    proj = _Projection(t, v["a_start"] is not None, v["a_end"] is not None, via_times)
+    a1n, u = proj.solve(v["q_start"], v["q_end"], v["v_start"], v["v_end"],
+                        v["a_start"], v["a_end"], via_q)
+    return _spline_from_projection(t, proj, a1n, u, v["q_start"], v["v_start"], jd.scalar)
+
+
+# ----------------------------------------------------------------------------------------
+# many plans on one grid
+# ----------------------------------------------------------------------------------------
+class JerkPlanner:
+    """Jerk-optimal plans on one grid, with everything that does not depend on the
+    boundary data computed once.
+
+    The optimum of :func:`minimize_jerk` is linear in ``(q_start, q_end, v_start,
+    v_end)`` for a fixed grid (and affine when end accelerations are fixed), so the
+    planner stores the node values of the four basis solutions and each plan is a
+    small matrix product.
+
+    Parameters
+    ----------
+    times : array_like, shape (n,)
+        Strictly increasing node times in seconds.
+    a_start, a_end : float or array_like, shape (n_dof,), optional
+        Fixed end accelerations for every plan (``None``: free, the paper's case).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jerkocp import JerkPlanner
+    >>> p = JerkPlanner(np.linspace(0.0, 2.0, 101))
+    >>> s = p.plan([0.2, 0.0], [0.8, 1.0])
+    >>> s.jerk_cost.round(6)
+    array([1.350113, 3.750313])
+    >>> q, a = p.nodes(np.zeros((1000, 6)), np.ones((1000, 6)))
+    >>> q.shape, a.shape
+    ((1000, 101, 6), (1000, 101, 6))
+    """
+
+    def __init__(self, times, a_start=None, a_end=None):
+        t = as_times(times)
+        acc = as_joint_values(a_start=a_start, a_end=a_end)
+        a1, an = acc.values["a_start"], acc.values["a_end"]
+        self.times = t
+        self._acc_joints = None if acc.scalar else acc.n_dof
+        proj = _Projection(t, a1 is not None, an is not None)
+        if proj.overdetermined:
+            raise ValueError(
+                f"`times` has {t.size} nodes: too few for fixed end accelerations."
+            )
+        eye = np.eye(4)
+        zero = np.zeros(4)
+        # basis directions (q_start, q_end, v_start, v_end), end accelerations zero
+        a1n, u = proj.solve(eye[0], eye[1], eye[2], eye[3],
+                            zero if a1 is not None else None, zero if an is not None else None)
+        self._basis = self._node_matrices(t, proj, a1n, u, eye[0], eye[2])
+        self._offset = None
+        if a1 is not None or an is not None:
+            zero_k = np.zeros(acc.n_dof)
+            a1n, u = proj.solve(zero_k, zero_k, zero_k, zero_k, a1, an)
+            self._offset = self._node_matrices(t, proj, a1n, u, zero_k, zero_k)
+        # stacked for one matmul in plan(): (n + 4(n-1) ... ) rows
+        self._pos, self._vel, self._acc, self._jerk = self._basis
+        self._coef = np.concatenate(
+            [self._jerk / 6.0, 0.5 * self._acc[:-1], self._vel[:-1], self._pos[:-1]], axis=0
+        )  # (4(n-1), 4)
+        self._nodes_mat = np.concatenate([self._pos, self._acc], axis=0)  # (2n, 4)
+
+    @staticmethod
+    def _node_matrices(t, proj, a1n, u_n, q1, v1):
+        """Node positions, velocities, accelerations (n, k) and jerks (n-1, k)."""
+        T = proj.T
+        c, last = _integrate(t, q1, v1, a1n / T**2, u_n / T**3)
+        pos, vel, acc = (np.vstack([c[3 - j], last[j][None]]) for j in range(3))
+        acc[:-1] *= 2.0
+        return pos, vel, acc, 6.0 * c[0]
+
+    def _inputs(self, q_start, q_end, v_start, v_end):
+        names = ("q_start", "q_end", "v_start", "v_end")
+        arrays = [as_array(x, nm) for x, nm in zip((q_start, q_end, v_start, v_end), names,
+                                                    strict=True)]
+        for x, nm in zip(arrays, names, strict=True):
+            if not np.all(np.isfinite(x)):
+                raise ValueError(f"`{nm}` must contain only finite values.")
+        try:
+            shape = np.broadcast_shapes(*(x.shape for x in arrays))
+        except ValueError:
+            raise ValueError(
+                "`q_start`, `q_end`, `v_start`, `v_end` have shapes "
+                f"{[x.shape for x in arrays]} that do not broadcast (batch..., n_dof)."
+            ) from None
+        return arrays, shape
+
+    def plan(self, q_start, q_end, v_start=0.0, v_end=0.0):
+        """The jerk-optimal spline for one set of boundary data.
+
+        Parameters are as for :func:`minimize_jerk` (scalars or per-joint arrays).
+        Returns a :class:`ClampedCubicSpline`.
+        """
+        jd = as_joint_values(self._acc_joints, q_start=q_start, q_end=q_end,
+                             v_start=v_start, v_end=v_end)
+        v = jd.values
+        x = np.stack([v["q_start"], v["q_end"], v["v_start"], v["v_end"]])  # (4, k)
+        n = self.times.size
+        coef = (self._coef @ x).reshape(4, n - 1, jd.n_dof)
+        if self._offset is not None:
+            op, ov, oa, oj = self._offset
+            coef += np.stack([oj / 6.0, 0.5 * oa[:-1], ov[:-1], op[:-1]])
+        if jd.scalar:
+            coef = coef[..., 0]
+        return ClampedCubicSpline.construct_fast(coef, self.times, True, 0)
+
+    def nodes(self, q_start, q_end, v_start=0.0, v_end=0.0):
+        """Optimal node positions and accelerations for a batch, without spline objects.
+
+        Parameters
+        ----------
+        q_start, q_end, v_start, v_end : array_like, shape (..., n_dof)
+            Boundary data; leading axes are batch axes, all broadcast together.
+
+        Returns
+        -------
+        positions, accelerations : ndarray, shape (..., n, n_dof)
+            Node values of each optimal spline (scalar inputs give shape (n,)).
+        """
+        arrays, shape = self._inputs(q_start, q_end, v_start, v_end)
+        n = self.times.size
+        if self._acc_joints is not None and (not shape or shape[-1] != self._acc_joints):
+            raise ValueError(
+                f"the boundary data must have {self._acc_joints} joints on the last axis "
+                "to match the planner's end accelerations."
+            )
+        batch = int(np.prod(shape, dtype=np.int64))
+        x = np.empty((4, batch))
+        for k, arr in enumerate(arrays):
+            x[k] = np.broadcast_to(arr, shape).reshape(-1)
+        out = self._nodes_mat @ x  # (2n, batch): one GEMM
+        pos = np.moveaxis(out[:n].reshape((n,) + shape), 0, -2 if shape else 0)
+        acc = np.moveaxis(out[n:].reshape((n,) + shape), 0, -2 if shape else 0)
+        if self._offset is not None:
+            op, oa = self._offset[0], self._offset[2]  # (n, m)
+            if not shape:
+                op, oa = op[:, 0], oa[:, 0]
+            pos, acc = pos + op, acc + oa
+        return pos, acc
+
+
+# ----------------------------------------------------------------------------------------
+# the paper's route, eqs. (15)-(31)
+# ----------------------------------------------------------------------------------------
+def minimize_jerk_dense(times, q_start, q_end, v_start=0.0, v_end=0.0, *, literal=False):
+    """The optimum of section 5 by the paper's own dense route, eqs. (23)-(31).
+
+    Forms ``K^{-1}`` (eq. 23), ``G`` (26) and ``H`` (27) densely and solves
+    ``G q* = -H^T`` (30)-(31), with ``B0*`` of eq. (21) as corrected in MATH.md.
+    O(n^3) time and O(n^2) memory: a cross-check of :func:`minimize_jerk` and a
+    benchmark baseline, not for large grids.
+
+    With ``literal=True`` eqs. (26)-(31) are evaluated as printed (``G`` formed and
+    solved); its condition number grows like n^6 and the optimum loses digits
+    (about 1e-5 in positions at n = 200). The default uses ``E = D^T W D`` to write
+    ``G = C^T C`` and solves eq. (30) as the least-squares problem it is the normal
+    equation of: the same optimum with the square root of the condition number.
+
+    Returns a :class:`ClampedCubicSpline` through the optimal nodes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jerkocp import minimize_jerk_dense
+    >>> round(minimize_jerk_dense(np.linspace(0.0, 2.0, 101), 0.2, 0.8).jerk_cost, 10)
+    1.3501125004
+    """
+    t = as_times(times)
+    jd = as_joint_values(q_start=q_start, q_end=q_end, v_start=v_start, v_end=v_end)
+    v = jd.values
+    q1, qn, v1, vn = v["q_start"], v["q_end"], v["v_start"], v["v_end"]
+    n = t.size
+    h = np.diff(t)
+    if n == 2:
+        q = np.stack([q1, qn])
+    else:
+        K = _dense_K(h)  # eq. (8)
+        E = _dense_E(h)  # eq. (13)
+        Bfull = -E  # eq. (18)
+        Bstar = Bfull[:, 1:-1]  # eq. (22)
+        B0 = np.zeros((n, jd.n_dof))  # eq. (21), corrected
+        B0[0] = -q1 / h[0] - v1
+        B0[1] += q1 / h[0]
+        B0[-2] += qn / h[-1]
+        B0[-1] = -qn / h[-1] + vn
+        Kinv = np.linalg.inv(K)  # eq. (23)
+        A = Kinv @ Bstar
+        A0 = Kinv @ B0
+        if literal:
+            G = A.T @ E @ A  # eq. (26)
+            H = A0.T @ E @ A  # eq. (27)
+            qstar = np.linalg.solve(G, -H.T)  # eq. (31)
+        else:
+            # E = D^T W D with D the difference matrix and W = diag(1/h): G = C^T C and
+            # H^T = C^T C0, so eq. (30) is the normal equation of min |C q* + C0|,
+            # solved by least squares with the square root of G's condition number.
+            w = np.sqrt(1.0 / h)[:, None]
+            C = w * np.diff(A, axis=0)
+            C0 = w * np.diff(A0, axis=0)
+            qstar = np.linalg.lstsq(C, -C0, rcond=None)[0]
+        q = np.vstack([q1, qstar, qn])
+    alpha = np.linalg.solve(_dense_K(h), rhs(h, q, v1, vn))
+    if jd.scalar:
+        q, alpha = q[:, 0], alpha[:, 0]
+    return ClampedCubicSpline._from_nodes(t, q, alpha)
+
+
+def _dense_K(h):
+    ab = stiffness_banded(h)
+    return np.diag(ab[1]) + np.diag(ab[0, 1:], 1) + np.diag(ab[0, 1:], -1)
+
+
+def _dense_E(h):
+    w = 1.0 / h
+    diag = np.r_[w, 0.0] + np.r_[0.0, w]
+    return np.diag(diag) - np.diag(w, 1) - np.diag(w, -1)
+
+
+def jerk_cost_of_nodes(times, positions, v_start=0.0, v_end=0.0):
+    """``J(q)`` of eq. (12) for node positions (the objective of eqs. 25 and 29)."""
+    t = np.asarray(times, dtype=float)
+    h = np.diff(t)
+    from scipy.linalg import solveh_banded
+
+    alpha = solveh_banded(stiffness_banded(h), rhs(h, np.asarray(positions, float),
+                                                  v_start, v_end), check_finite=False)
+    return jerk_of_accelerations(h, alpha)

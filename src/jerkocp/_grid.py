@@ -1,0 +1,130 @@
+"""Input validation: the one place where times and boundary data are checked.
+
+Every public entry point calls these helpers, so every bad input meets the same
+message: ``ValueError`` or ``TypeError`` naming the argument in backticks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["as_array", "as_times", "as_joint_values", "as_positions", "JointData"]
+
+
+def as_array(value, name: str) -> np.ndarray:
+    """Return ``value`` as a float array, raising ``TypeError`` for non-numeric input."""
+    if value is None:
+        raise TypeError(f"`{name}` must be numeric, not None.")
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError) as exc:  # ragged nested sequences
+        raise ValueError(f"`{name}` must be a rectangular array of numbers ({exc}).") from None
+    if arr.dtype.kind not in "iuf":
+        if arr.dtype.kind == "O":
+            try:
+                arr = arr.astype(float)
+            except (TypeError, ValueError):
+                raise TypeError(f"`{name}` must be numeric, got {type(value).__name__}.") from None
+        else:
+            raise TypeError(f"`{name}` must be real numbers, got dtype {arr.dtype}.")
+    arr = arr.astype(float, copy=False)
+    return arr
+
+
+def _require_finite(arr: np.ndarray, name: str) -> None:
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"`{name}` must contain only finite values.")
+
+
+def as_times(times, name: str = "times") -> np.ndarray:
+    """Validate a time grid: 1-D, at least two entries, finite, strictly increasing."""
+    t = as_array(times, name)
+    if t.ndim != 1:
+        raise ValueError(f"`{name}` must be one-dimensional, got shape {t.shape}.")
+    if t.size < 2:
+        raise ValueError(f"`{name}` must have at least two entries, got {t.size}.")
+    _require_finite(t, name)
+    h = np.diff(t)
+    if np.any(h <= 0.0):
+        i = int(np.argmax(h <= 0.0))
+        raise ValueError(
+            f"`{name}` must be strictly increasing (entry {i + 1} = {t[i + 1]!r} "
+            f"follows {t[i]!r})."
+        )
+    return t
+
+
+class JointData:
+    """Boundary data normalised to a common number of joints.
+
+    Attributes
+    ----------
+    values : dict of str -> ndarray of shape (n_dof,)
+    n_dof : int
+    scalar : bool
+        True when every input was a scalar: results then have no joint axis.
+    """
+
+    __slots__ = ("values", "n_dof", "scalar")
+
+    def __init__(self, values, n_dof, scalar):
+        self.values = values
+        self.n_dof = n_dof
+        self.scalar = scalar
+
+
+def as_joint_values(n_dof: int | None = None, **named) -> JointData:
+    """Normalise scalar or per-joint boundary values to arrays of one joint count.
+
+    ``None`` values are passed through as ``None``. A value's joint count is its
+    length; scalars broadcast. Joint counts that disagree raise ``ValueError``
+    naming the argument.
+    """
+    arrays = {}
+    counts = {}
+    for name, value in named.items():
+        if value is None:
+            arrays[name] = None
+            continue
+        arr = as_array(value, name)
+        if arr.ndim > 1:
+            raise ValueError(
+                f"`{name}` must be a scalar or a 1-D array of per-joint values, "
+                f"got shape {arr.shape}."
+            )
+        _require_finite(arr, name)
+        arrays[name] = arr
+        if arr.ndim == 1:
+            counts[name] = arr.size
+    expected = n_dof
+    source = "the other inputs"
+    for name, count in counts.items():
+        if count == 0:
+            raise ValueError(f"`{name}` must not be empty.")
+        if expected is None:
+            expected, source = count, f"`{name}`"
+        elif count != expected:
+            raise ValueError(
+                f"`{name}` has {count} joints but {source} has {expected}."
+            )
+    scalar = not counts and n_dof is None
+    m = 1 if expected is None else expected
+    out = {
+        k: (None if v is None else np.broadcast_to(v, (m,)).astype(float))
+        for k, v in arrays.items()
+    }
+    return JointData(out, m, scalar)
+
+
+def as_positions(positions, n: int, name: str = "positions") -> np.ndarray:
+    """Validate node positions: shape (n,) or (n, n_dof), finite."""
+    q = as_array(positions, name)
+    if q.ndim not in (1, 2) or q.shape[0] != n:
+        raise ValueError(
+            f"`{name}` must have shape ({n},) or ({n}, n_dof) to match `times`, "
+            f"got {q.shape}."
+        )
+    if q.ndim == 2 and q.shape[1] == 0:
+        raise ValueError(f"`{name}` must have at least one joint column.")
+    _require_finite(q, name)
+    return q

@@ -1,0 +1,217 @@
+import numpy as np
+import pytest
+from conftest import assert_c2, random_grid
+
+from jerkocp import ClampedCubicSpline, JerkPlanner, minimize_jerk, minimize_jerk_dense
+
+DQ2 = 0.6**2  # the paper's motion: 0.2 -> 0.8 rad in 2 s
+T5 = 2.0**5
+
+
+def _data(rng, n_dof):
+    size = () if n_dof is None else (n_dof,)
+    return [rng.normal(size=size) for _ in range(4)]
+
+
+def test_paper_case_exact_value_and_formula():
+    """MATH.md: J = 1.3501125003742822 at h = 0.02 and J = 1.35 (1 + h^2/4.8 + O(h^4))."""
+    s = minimize_jerk(np.linspace(0.0, 2.0, 101), 0.2, 0.8)
+    assert s.jerk_cost == pytest.approx(1.3501125003742822, rel=1e-13)
+    for n in (11, 21, 51, 201, 1001, 10001):
+        h = 2.0 / (n - 1)
+        s = minimize_jerk(np.linspace(0.0, 2.0, n), 0.2, 0.8)
+        rel = s.jerk_cost / (1.35 * (1 + h * h / 4.8)) - 1.0
+        assert -1e-13 < rel < h**4 / 576.0 + 1e-13  # the next term is h^4/576
+
+
+@pytest.mark.parametrize("n_dof", [None, 1, 4])
+@pytest.mark.parametrize("fixed", [(False, False), (True, False), (False, True), (True, True)])
+def test_boundary_conditions_and_continuity(rng, n_dof, fixed):
+    for n in (5, 17, 80):
+        t = random_grid(rng, n)
+        q0, q1, v0, v1 = _data(rng, n_dof)
+        size = () if n_dof is None else (n_dof,)
+        a0 = rng.normal(size=size) if fixed[0] else None
+        a1 = rng.normal(size=size) if fixed[1] else None
+        s = minimize_jerk(t, q0, q1, v0, v1, a0, a1)
+        assert isinstance(s, ClampedCubicSpline)
+        assert s.positions.shape == ((n,) if n_dof is None else (n, n_dof))
+        np.testing.assert_allclose(s(t[0]), q0, atol=1e-12)
+        np.testing.assert_allclose(s(t[-1]), q1, atol=1e-9)
+        np.testing.assert_allclose(s(t[0], 1), v0, atol=1e-12)
+        np.testing.assert_allclose(s(t[-1], 1), v1, atol=1e-9)
+        if fixed[0]:
+            np.testing.assert_allclose(s(t[0], 2), a0, atol=1e-9)
+        if fixed[1]:
+            np.testing.assert_allclose(s(t[-1], 2), a1, atol=1e-8)
+        assert_c2(s)
+        # the spline is the clamped spline through its own nodes (K alpha = B holds)
+        again = ClampedCubicSpline(t, s.positions, v0, v1)
+        np.testing.assert_allclose(again.accelerations, s.accelerations, atol=1e-8)
+        np.testing.assert_allclose(again.jerk_cost, s.jerk_cost, rtol=1e-9, atol=1e-12)
+
+
+def test_free_ends_have_zero_jerk_in_the_limit():
+    s = minimize_jerk(np.linspace(0.0, 2.0, 2001), 0.2, 0.8)
+    assert abs(s.jerks[0]) < 1e-2 * np.abs(s.jerks).max()
+    assert abs(s.jerks[-1]) < 1e-2 * np.abs(s.jerks).max()
+
+
+@pytest.mark.parametrize("fixed", [False, True])
+def test_optimal_against_perturbations(rng, fixed):
+    t = random_grid(rng, 30)
+    a = (0.0, 0.0) if fixed else (None, None)
+    s = minimize_jerk(t, 0.3, -1.0, 0.5, 0.2, *a)
+    q = s.positions
+    for _ in range(50):
+        dq = np.zeros_like(q)
+        dq[1:-1] = 1e-3 * rng.normal(size=q.size - 2)
+        if fixed:
+            # with fixed end accelerations the perturbed nodes must keep them: project out
+            # by comparing against the optimum of the perturbed problem restricted likewise
+            s_pert = minimize_jerk(t, 0.3, -1.0, 0.5, 0.2, 0.0, 0.0,
+                                   via=[(t[k], q[k] + dq[k]) for k in (7, 19)])
+            assert s_pert.jerk_cost >= s.jerk_cost * (1 - 1e-12)
+        else:
+            pert = ClampedCubicSpline(t, q + dq, 0.5, 0.2)
+            assert pert.jerk_cost > s.jerk_cost
+    # stationarity: the first-order change along any direction vanishes
+    if not fixed:
+        d = np.zeros_like(q)
+        d[1:-1] = rng.normal(size=q.size - 2)
+        eps = 1e-4
+        jp = ClampedCubicSpline(t, q + eps * d, 0.5, 0.2).jerk_cost
+        jm = ClampedCubicSpline(t, q - eps * d, 0.5, 0.2).jerk_cost
+        assert abs(jp - jm) / (2 * eps) < 1e-6 * (1 + abs(jp))
+
+
+def test_rest_to_rest_bounds_and_convergence(rng):
+    # J >= 120 dq^2/T^5 on any grid; -> 120 as O(h^2); with zero end accelerations -> 720
+    for _ in range(10):
+        t = random_grid(rng, int(rng.integers(3, 60)), t0=0.0, span=2.0)
+        assert minimize_jerk(t, 0.2, 0.8).jerk_cost >= 120 * DQ2 / T5
+    errs, errs720 = [], []
+    for n in (11, 21, 41, 81, 161):
+        t = np.linspace(0.0, 2.0, n)
+        errs.append(minimize_jerk(t, 0.2, 0.8).jerk_cost - 120 * DQ2 / T5)
+        errs720.append(minimize_jerk(t, 0.2, 0.8, a_start=0.0, a_end=0.0).jerk_cost
+                       - 720 * DQ2 / T5)
+    for e in (np.array(errs), np.array(errs720)):
+        assert np.all(e > 0)
+        order = np.log2(e[:-1] / e[1:])
+        np.testing.assert_allclose(order[-2:], 2.0, atol=0.1)  # O(h^2)
+
+
+def test_two_nodes_give_the_cubic_law():
+    assert minimize_jerk([0.0, 2.0], 0.2, 0.8).jerk_cost == pytest.approx(144 * DQ2 / T5)
+    assert minimize_jerk_dense([0.0, 2.0], 0.2, 0.8).jerk_cost == pytest.approx(144 * DQ2 / T5)
+
+
+@pytest.mark.parametrize("n", [3, 4, 10, 57, 200])
+def test_dense_route_equals_projection(rng, n):
+    t = random_grid(rng, n)
+    q0, q1, v0, v1 = _data(rng, 3)
+    a = minimize_jerk(t, q0, q1, v0, v1)
+    d = minimize_jerk_dense(t, q0, q1, v0, v1)
+    np.testing.assert_allclose(d.jerk_cost, a.jerk_cost, rtol=1e-9)
+    np.testing.assert_allclose(d.positions, a.positions, atol=1e-9)
+    if n <= 60:  # the literal eqs. (26)-(31) keep fewer digits (n^6 condition number)
+        lit = minimize_jerk_dense(t, q0, q1, v0, v1, literal=True)
+        np.testing.assert_allclose(lit.jerk_cost, a.jerk_cost, rtol=1e-9)
+
+
+def test_via_points_hit_anywhere(rng):
+    t = random_grid(rng, 40, t0=0.0, span=3.0)
+    via = [(0.77, [0.5, -0.2]), (t[20], [1.0, 0.3]), (2.5, 0.0)]
+    s = minimize_jerk(t, [0.0, 0.0], [1.0, 1.0], via=via)
+    for tv, qv in via:
+        np.testing.assert_allclose(s(tv), np.broadcast_to(qv, (2,)), atol=1e-10)
+    assert_c2(s)
+    free = minimize_jerk(t, [0.0, 0.0], [1.0, 1.0])
+    assert np.all(s.jerk_cost > free.jerk_cost)
+    # a via point on the free optimum changes nothing
+    tv = 1.234
+    same = minimize_jerk(t, [0.0, 0.0], [1.0, 1.0], via=[(tv, free(tv))])
+    np.testing.assert_allclose(same.jerk_cost, free.jerk_cost, rtol=1e-10)
+
+
+def test_planner_equals_minimize_jerk(rng):
+    t = random_grid(rng, 101)
+    for a in [(None, None), (0.0, 0.0), ([0.1, -0.2, 0.3], None), (None, 1.0)]:
+        p = JerkPlanner(t, *a)
+        q0, q1, v0, v1 = _data(rng, 3)
+        ref = minimize_jerk(t, q0, q1, v0, v1, *a)
+        s = p.plan(q0, q1, v0, v1)
+        np.testing.assert_allclose(s.c, ref.c, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(s.jerk_cost, ref.jerk_cost, rtol=1e-9)
+        q, acc = p.nodes(q0, q1, v0, v1)
+        np.testing.assert_allclose(q, ref.positions, atol=1e-9)
+        np.testing.assert_allclose(acc, ref.accelerations, atol=1e-8)
+    p = JerkPlanner(t)
+    s = p.plan(0.2, 0.8)
+    assert s.c.shape == (4, 100) and isinstance(s.jerk_cost, float)
+
+
+def test_planner_batches(rng):
+    t = np.linspace(0.0, 1.5, 31)
+    p = JerkPlanner(t)
+    q0 = rng.normal(size=(4, 5, 6))
+    q1 = rng.normal(size=(4, 5, 6))
+    v1 = rng.normal(size=(6,))
+    q, a = p.nodes(q0, q1, 0.0, v1)
+    assert q.shape == a.shape == (4, 5, 31, 6)
+    ref = minimize_jerk(t, q0[2, 3], q1[2, 3], 0.0, v1)
+    np.testing.assert_allclose(q[2, 3], ref.positions, atol=1e-10)
+    np.testing.assert_allclose(a[2, 3], ref.accelerations, atol=1e-9)
+    q, a = p.nodes(0.0, 1.0)
+    assert q.shape == (31,)
+    with pytest.raises(ValueError, match="broadcast"):
+        p.nodes(np.zeros((3, 6)), np.zeros((4, 6)))
+    with pytest.raises(ValueError, match="`q_end`.*finite"):
+        p.nodes(0.0, np.nan)
+    with pytest.raises(TypeError, match="`v_start`"):
+        p.nodes(0.0, 1.0, "x")
+
+
+def test_large_grid_is_exact():
+    n = 10**6
+    s = minimize_jerk(np.linspace(0.0, 2.0, n), 0.2, 0.8)
+    h = 2.0 / (n - 1)
+    assert s.jerk_cost == pytest.approx(1.35 * (1 + h * h / 4.8), rel=1e-10)
+    assert abs(float(s(2.0)) - 0.8) < 1e-10 and abs(float(s(2.0, 1))) < 1e-10
+
+
+@pytest.mark.parametrize(
+    "args, kwargs, exc, match",
+    [
+        (([0.0], 0, 1), {}, ValueError, "`times`"),
+        (([0.0, 1.0, 0.5], 0, 1), {}, ValueError, "`times`"),
+        (([0.0, 1.0], [0, 0], [1, 1, 1]), {}, ValueError, "`q_end` has 3 joints"),
+        (([0.0, 1.0], 0, np.inf), {}, ValueError, "`q_end`"),
+        (([0.0, 1.0], 0, 1), {"v_start": np.nan}, ValueError, "`v_start`"),
+        (([0.0, 1.0], "a", 1), {}, TypeError, "`q_start`"),
+        (([0.0, 1.0], 0, 1), {"a_start": 0.0, "a_end": 0.0}, ValueError, "over-determine"),
+        ((np.linspace(0, 1, 5), 0, 1), {"via": [(1.0, 0.5)]}, ValueError, "strictly inside"),
+        ((np.linspace(0, 1, 5), 0, 1), {"via": [(0.5, 0.1), (0.5, 0.2)]}, ValueError,
+         "distinct"),
+        ((np.linspace(0, 1, 5), 0, 1), {"via": [0.5]}, ValueError, "pair"),
+        ((np.linspace(0, 1, 5), [0, 0], [1, 1]), {"via": [(0.5, [1, 2, 3])]}, ValueError,
+         "joints"),
+        ((np.linspace(0, 1, 5), 0, 1), {"via": 3}, TypeError, "`via`"),
+    ],
+)
+def test_incorrect_inputs(args, kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        minimize_jerk(*args, **kwargs)
+
+
+def test_planner_incorrect_inputs():
+    with pytest.raises(ValueError, match="`times`"):
+        JerkPlanner([1.0, 0.0])
+    with pytest.raises(ValueError, match="too few"):
+        JerkPlanner([0.0, 1.0], 0.0, 0.0)
+    p = JerkPlanner(np.linspace(0, 1, 5), a_start=[0.0, 0.0])
+    with pytest.raises(ValueError, match="2 joints"):
+        p.nodes(np.zeros(3), np.ones(3))
+    with pytest.raises(ValueError, match="joints"):
+        p.plan(np.zeros(3), np.ones(3))
