@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
-from conftest import assert_c2, random_grid
 
 from jerkocp import ClampedCubicSpline, JerkPlanner, minimize_jerk, minimize_jerk_dense
+
+from conftest import assert_c2, random_grid
 
 DQ2 = 0.6**2  # the paper's motion: 0.2 -> 0.8 rad in 2 s
 T5 = 2.0**5
@@ -215,3 +216,16 @@ def test_planner_incorrect_inputs():
         p.nodes(np.zeros(3), np.ones(3))
     with pytest.raises(ValueError, match="joints"):
         p.plan(np.zeros(3), np.ones(3))
+
+
+def test_planner_nodes_into_a_reused_buffer(rng):
+    p = JerkPlanner(np.linspace(0.0, 1.0, 11), a_start=0.0)
+    buf = p.empty_nodes((3, 2))
+    q0, q1 = rng.normal(size=(3, 2)), rng.normal(size=(3, 2))
+    q, a = p.nodes(q0, q1, out=buf)
+    q_ref, a_ref = p.nodes(q0, q1)
+    np.testing.assert_array_equal(q, q_ref)
+    np.testing.assert_array_equal(a, a_ref)
+    assert np.shares_memory(q, buf)
+    with pytest.raises(ValueError, match="`out`"):
+        p.nodes(q0, q1, out=p.empty_nodes((4, 2)))

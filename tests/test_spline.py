@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
-from conftest import assert_c2, interval_gauss, random_grid
 from scipy.interpolate import PPoly
 
 from jerkocp import ClampedCubicSpline
+
+from conftest import assert_c2, interval_gauss, random_grid
 
 
 @pytest.mark.parametrize("n_dof", [None, 1, 3])

@@ -323,18 +323,23 @@ class JerkPlanner:
         # basis directions (q_start, q_end, v_start, v_end), end accelerations zero
         a1n, u = proj.solve(eye[0], eye[1], eye[2], eye[3],
                             zero if a1 is not None else None, zero if an is not None else None)
-        self._basis = self._node_matrices(t, proj, a1n, u, eye[0], eye[2])
+        self._pos, self._vel, self._acc, self._jerk = self._node_matrices(
+            t, proj, a1n, u, eye[0], eye[2])
         self._offset = None
         if a1 is not None or an is not None:
             zero_k = np.zeros(acc.n_dof)
             a1n, u = proj.solve(zero_k, zero_k, zero_k, zero_k, a1, an)
             self._offset = self._node_matrices(t, proj, a1n, u, zero_k, zero_k)
-        # stacked for one matmul in plan(): (n + 4(n-1) ... ) rows
-        self._pos, self._vel, self._acc, self._jerk = self._basis
+        # plan(): one matmul from the boundary data to all PPoly coefficients
         self._coef = np.concatenate(
             [self._jerk / 6.0, 0.5 * self._acc[:-1], self._vel[:-1], self._pos[:-1]], axis=0
         )  # (4(n-1), 4)
-        self._nodes_mat = np.concatenate([self._pos, self._acc], axis=0)  # (2n, 4)
+        if self._offset is not None:
+            op, ov, oa, oj = self._offset
+            self._coef_offset = np.stack([oj / 6.0, 0.5 * oa[:-1], ov[:-1], op[:-1]])
+        # nodes(): one GEMM from (batch*n_dof, 4) to positions and accelerations
+        self._nodes_mat_t = np.ascontiguousarray(
+            np.concatenate([self._pos, self._acc], axis=0).T)  # (4, 2n)
 
     @staticmethod
     def _node_matrices(t, proj, a1n, u_n, q1, v1):
@@ -361,37 +366,65 @@ class JerkPlanner:
             ) from None
         return arrays, shape
 
+    def _fast_inputs(self, args):
+        """(4, k) boundary data when every argument is a float, an int or a finite 1-D
+        float64 array of one length; ``None`` sends the caller to full validation."""
+        k = None
+        for a in args:
+            ta = type(a)
+            if ta is np.ndarray:
+                if a.dtype != np.float64 or a.ndim != 1 or (k is not None and a.size != k):
+                    return None
+                k = a.size
+            elif ta is not float and ta is not int:
+                return None
+        if k is None or k == 0 or (self._acc_joints is not None and k != self._acc_joints):
+            return None
+        x = np.empty((4, k))
+        x[0], x[1], x[2], x[3] = args
+        if not np.isfinite(x).all():
+            return None
+        return x
+
     def plan(self, q_start, q_end, v_start=0.0, v_end=0.0):
         """The jerk-optimal spline for one set of boundary data.
 
         Parameters are as for :func:`minimize_jerk` (scalars or per-joint arrays).
         Returns a :class:`ClampedCubicSpline`.
         """
-        jd = as_joint_values(self._acc_joints, q_start=q_start, q_end=q_end,
-                             v_start=v_start, v_end=v_end)
-        v = jd.values
-        x = np.stack([v["q_start"], v["q_end"], v["v_start"], v["v_end"]])  # (4, k)
-        n = self.times.size
-        coef = (self._coef @ x).reshape(4, n - 1, jd.n_dof)
+        args = (q_start, q_end, v_start, v_end)
+        x = self._fast_inputs(args)
+        scalar = False
+        if x is None:
+            jd = as_joint_values(self._acc_joints, q_start=q_start, q_end=q_end,
+                                 v_start=v_start, v_end=v_end)
+            x = np.stack([jd.values[k] for k in ("q_start", "q_end", "v_start", "v_end")])
+            scalar = jd.scalar
+        coef = (self._coef @ x).reshape(4, self.times.size - 1, x.shape[1])
         if self._offset is not None:
-            op, ov, oa, oj = self._offset
-            coef += np.stack([oj / 6.0, 0.5 * oa[:-1], ov[:-1], op[:-1]])
-        if jd.scalar:
+            coef += self._coef_offset
+        if scalar:
             coef = coef[..., 0]
         return ClampedCubicSpline.construct_fast(coef, self.times, True, 0)
 
-    def nodes(self, q_start, q_end, v_start=0.0, v_end=0.0):
+    def nodes(self, q_start, q_end, v_start=0.0, v_end=0.0, *, out=None):
         """Optimal node positions and accelerations for a batch, without spline objects.
 
         Parameters
         ----------
         q_start, q_end, v_start, v_end : array_like, shape (..., n_dof)
             Boundary data; leading axes are batch axes, all broadcast together.
+        out : ndarray, optional
+            A buffer from :meth:`empty_nodes` for the batch's shape, reused from call
+            to call: large batches then skip the allocation (and its page faults),
+            which otherwise costs as much as the computation. The results are views
+            of it and are overwritten by the next call that passes it.
 
         Returns
         -------
         positions, accelerations : ndarray, shape (..., n, n_dof)
-            Node values of each optimal spline (scalar inputs give shape (n,)).
+            Node values of each optimal spline (scalar inputs give shape (n,)). They
+            are views of one array laid out (..., n_dof, 2n), written by one GEMM.
         """
         arrays, shape = self._inputs(q_start, q_end, v_start, v_end)
         n = self.times.size
@@ -400,19 +433,34 @@ class JerkPlanner:
                 f"the boundary data must have {self._acc_joints} joints on the last axis "
                 "to match the planner's end accelerations."
             )
-        batch = int(np.prod(shape, dtype=np.int64))
-        x = np.empty((4, batch))
+        x = np.empty(shape + (4,))
         for k, arr in enumerate(arrays):
-            x[k] = np.broadcast_to(arr, shape).reshape(-1)
-        out = self._nodes_mat @ x  # (2n, batch): one GEMM
-        pos = np.moveaxis(out[:n].reshape((n,) + shape), 0, -2 if shape else 0)
-        acc = np.moveaxis(out[n:].reshape((n,) + shape), 0, -2 if shape else 0)
+            x[..., k] = arr
+        if out is None:
+            out = np.empty(shape + (2 * n,))
+        elif (type(out) is not np.ndarray or out.shape != shape + (2 * n,)
+              or out.dtype != np.float64 or not out.flags.c_contiguous):
+            raise ValueError(
+                f"`out` must be a C-contiguous float64 array of shape {shape + (2 * n,)} "
+                "(see `empty_nodes`)."
+            )
+        np.matmul(x.reshape(-1, 4), self._nodes_mat_t, out=out.reshape(-1, 2 * n))
+        pos, acc = out[..., :n], out[..., n:]
+        if shape:
+            pos, acc = pos.swapaxes(-1, -2), acc.swapaxes(-1, -2)
         if self._offset is not None:
             op, oa = self._offset[0], self._offset[2]  # (n, m)
             if not shape:
                 op, oa = op[:, 0], oa[:, 0]
-            pos, acc = pos + op, acc + oa
+            pos += op
+            acc += oa
         return pos, acc
+
+    def empty_nodes(self, shape):
+        """A reusable output buffer for :meth:`nodes` on boundary data of ``shape``
+        (``(..., n_dof)``, the broadcast shape of the inputs)."""
+        shape = (shape,) if isinstance(shape, int) else tuple(shape)
+        return np.empty(shape + (2 * self.times.size,))
 
 
 # ----------------------------------------------------------------------------------------
