@@ -12,6 +12,8 @@ densely; it is kept as :func:`minimize_jerk_dense` for cross-checks and benchmar
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ._grid import as_array, as_joint_values, as_times
@@ -382,7 +384,9 @@ class JerkPlanner:
             return None
         x = np.empty((4, k))
         x[0], x[1], x[2], x[3] = args
-        if not np.isfinite(x).all():
+        # a NaN or inf makes the sum non-finite; an overflowing finite sum only sends
+        # the call down the slow path, which accepts it
+        if not math.isfinite(x.sum()):
             return None
         return x
 
@@ -400,7 +404,7 @@ class JerkPlanner:
                                  v_start=v_start, v_end=v_end)
             x = np.stack([jd.values[k] for k in ("q_start", "q_end", "v_start", "v_end")])
             scalar = jd.scalar
-        coef = (self._coef @ x).reshape(4, self.times.size - 1, x.shape[1])
+        coef = self._coef.dot(x).reshape(4, self.times.size - 1, x.shape[1])
         if self._offset is not None:
             coef += self._coef_offset
         if scalar:

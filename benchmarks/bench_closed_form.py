@@ -1,0 +1,245 @@
+"""Closed form against the paper's dense route, a sparse KKT solve, Ipopt and Nelder-Mead;
+per-call planning against Ruckig; batch throughput of ``JerkPlanner.nodes``.
+
+Run ``python benchmarks/bench_closed_form.py [--quick]``; ``run_all.py`` collects it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
+
+import jerkocp as jk
+from jerkocp.paper import CASE, nelder_mead
+
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+from _common import fmt_ratio, fmt_time, md_table, peak_memory, timeit  # noqa: E402
+
+
+def exact_j(n):
+    """J of the paper's motion on n uniform nodes: 1.35 (1 + h^2/4.8 + h^4/576 + ...);
+    for the reference we take the projection itself checked against this series."""
+    h = (CASE["t_end"] - CASE["t_start"]) / (n - 1)
+    return 1.35 * (1.0 + h * h / 4.8 + h**4 / 576.0)
+
+
+def sparse_kkt(t, q1, qn, v1=0.0, vn=0.0):
+    """The equality-constrained QP in (q*, alpha) solved as one sparse KKT system."""
+    n = t.size
+    h = np.diff(t)
+    w = 1.0 / h
+    E = sp.diags([np.r_[w, 0] + np.r_[0, w], -w, -w], [0, 1, -1], format="csc")
+    K = sp.diags([np.r_[h / 3, 0] + np.r_[0, h / 3], h / 6, h / 6], [0, 1, -1], format="csc")
+    # B = B0* + B* q*; B* = -E[:, 1:-1]
+    Bs = -E[:, 1:-1]
+    b0 = np.zeros(n)
+    b0[0] = -q1 * w[0] - v1
+    b0[1] += q1 * w[0]
+    b0[-2] += qn * w[-1]
+    b0[-1] = -qn * w[-1] + vn
+    m = n - 2
+    A = sp.hstack([-Bs, K], format="csc")  # K alpha - B* q* = B0*
+    H = sp.block_diag([sp.csc_matrix((m, m)), 2 * E], format="csc")
+    kkt = sp.bmat([[H, A.T], [A, None]], format="csc")
+    rhs = np.r_[np.zeros(m + n), b0]
+    z = spsolve(kkt, rhs)
+    alpha = z[m:m + n]
+    return float(alpha @ (E @ alpha))
+
+
+def ipopt_unconstrained(t):
+    if not hasattr(jk, "JerkProblem"):
+        return None
+    prob = jk.JerkProblem(t, CASE["q_start"], CASE["q_end"])
+    return prob.solve()
+
+
+def scaling(quick=False):
+    ns = [11, 101, 1001] if quick else [11, 101, 1001, 10**4, 10**5, 10**6]
+    dense_max = 101 if quick else 2001
+    kkt_max = 1001 if quick else 10**6
+    ipopt_max = 101 if quick else 10**4
+    nm_max = 21 if quick else 401
+    rows = []
+    for n in ns:
+        t = np.linspace(CASE["t_start"], CASE["t_end"], n)
+        rec = {"n": n}
+        args = (t, CASE["q_start"], CASE["q_end"])
+        ref = jk.minimize_jerk(*args).jerk_cost
+        rec["projection"] = {"time": timeit(lambda: jk.minimize_jerk(*args), budget=1.0),
+                             "memory": peak_memory(lambda: jk.minimize_jerk(*args)),
+                             "J": ref}
+        if n <= dense_max:
+            rec["dense"] = {
+                "time": timeit(lambda: jk.minimize_jerk_dense(*args, literal=True),
+                               repeat=3, budget=0.5),
+                "memory": peak_memory(lambda: jk.minimize_jerk_dense(*args, literal=True)),
+                "J": jk.minimize_jerk_dense(*args, literal=True).jerk_cost,
+            }
+        if n <= kkt_max:
+            rec["sparse_kkt"] = {"time": timeit(lambda: sparse_kkt(*args), repeat=3,
+                                                budget=0.5),
+                                 "memory": peak_memory(lambda: sparse_kkt(*args)),
+                                 "J": sparse_kkt(*args)}
+        if n <= ipopt_max and hasattr(jk, "JerkProblem"):
+            t0 = time.perf_counter()
+            prob = jk.JerkProblem(*args)
+            build = time.perf_counter() - t0
+            sol = prob.solve()
+            rec["ipopt"] = {"time": timeit(lambda: prob.solve(), repeat=3, warmup=0,
+                                           number=1),
+                            "build": build, "J": sol.jerk_cost, "iterations": sol.iterations}
+        if n <= nm_max:
+            t0 = time.perf_counter()
+            q_nm, res = nelder_mead(t, jk.laws.trigonometric(CASE["q_start"], CASE["q_end"],
+                                                             CASE["t_start"],
+                                                             CASE["t_end"])(t))
+            el = time.perf_counter() - t0
+            rec["nelder_mead"] = {"time": el, "J": jk.ClampedCubicSpline(t, q_nm).jerk_cost,
+                                  "nfev": int(res.nfev)}
+        rec["exact"] = exact_j(n)
+        rows.append(rec)
+        print(f"  scaling n={n}: projection {fmt_time(rec['projection']['time'])}",
+              file=sys.stderr)
+    return rows
+
+
+def _ruckig_calc(q0, q1):
+    from ruckig import InputParameter, Ruckig, Trajectory
+
+    dof = q0.size
+    otg = Ruckig(dof)
+    inp = InputParameter(dof)
+    inp.current_position = list(q0)
+    inp.target_position = list(q1)
+    inp.max_velocity = [2.0] * dof
+    inp.max_acceleration = [5.0] * dof
+    inp.max_jerk = [50.0] * dof
+    traj = Trajectory(dof)
+    return lambda: otg.calculate(inp, traj)
+
+
+def per_call(quick=False):
+    t = np.linspace(0.0, 2.0, 101)
+    p = jk.JerkPlanner(t)
+    q0 = np.zeros(6)
+    q1 = np.array([0.6, -0.4, 0.9, 1.2, -0.8, 0.5])
+    budget = 0.2 if quick else 1.0
+    rec = {"plan": timeit(lambda: p.plan(q0, q1), budget=budget),
+           "minimize_jerk": timeit(lambda: jk.minimize_jerk(t, q0, q1), budget=budget)}
+    try:
+        rec["ruckig"] = timeit(_ruckig_calc(q0, q1), budget=budget)
+    except ImportError:
+        rec["ruckig"] = None
+    return rec
+
+
+def throughput(quick=False):
+    batch = 1000 if quick else 10**4
+    out = []
+    rng = np.random.default_rng(0)
+    for n in ([21, 101] if quick else [21, 51, 101]):
+        p = jk.JerkPlanner(np.linspace(0.0, 2.0, n))
+        q0 = rng.normal(size=(batch, 6))
+        q1 = rng.normal(size=(batch, 6))
+        buf = p.empty_nodes((batch, 6))
+        fresh = timeit(lambda p=p, q0=q0, q1=q1: p.nodes(q0, q1), budget=1.0)
+        reuse = timeit(lambda p=p, q0=q0, q1=q1, buf=buf: p.nodes(q0, q1, out=buf),
+                       budget=1.0)
+        fill = timeit(lambda buf=buf: buf.fill(1.0), budget=0.5)  # write bandwidth bound
+        out.append({"n": n, "batch": batch, "fresh": batch / fresh, "reuse": batch / reuse,
+                    "bound": batch / fill, "bytes": buf.nbytes})
+    try:
+        one = timeit(_ruckig_calc(np.zeros(6), np.ones(6)), budget=0.5)
+        ruckig_rate = 1.0 / one
+    except ImportError:
+        ruckig_rate = None
+    return {"rows": out, "ruckig_loop": ruckig_rate}
+
+
+def run(quick=False):
+    print("bench_closed_form: scaling", file=sys.stderr)
+    res = {"scaling": scaling(quick)}
+    print("bench_closed_form: per-call and throughput", file=sys.stderr)
+    res["per_call"] = per_call(quick)
+    res["throughput"] = throughput(quick)
+    return res
+
+
+def _relerr(j, ref):
+    return f"{abs(j / ref - 1):.1e}"
+
+
+def markdown(res) -> str:
+    out = ["## Closed form: scaling with the number of nodes", "",
+           "The paper's motion (0.2 -> 0.8 rad in 2 s, at rest), uniform grids. Times are "
+           "medians after a warm-up; memory is the peak traced allocation of one call; "
+           "`err` is |J / J_exact - 1| with J_exact = 1.35 (1 + h^2/4.8 + h^4/576). "
+           "The dense route is the paper's eqs. (23)-(31) as printed (`literal=True`).", ""]
+    header = ["n", "projection (O(n))", "memory", "err", "dense (paper)", "memory", "err",
+              "sparse KKT", "err", "Ipopt", "iter", "err", "Nelder-Mead", "err"]
+    rows = []
+    for r in res["scaling"]:
+        def cell(key, field="time", r=r):
+            return fmt_time(r[key][field]) if key in r else "-"
+
+        def err(key, r=r):
+            return _relerr(r[key]["J"], r["exact"]) if key in r else "-"
+
+        def mem(key, r=r):
+            return f"{r[key]['memory'] / 2**20:.1f} MiB" if key in r else "-"
+
+        rows.append([r["n"], cell("projection"), mem("projection"), err("projection"),
+                     cell("dense"), mem("dense"), err("dense"), cell("sparse_kkt"),
+                     err("sparse_kkt"), cell("ipopt"),
+                     r["ipopt"]["iterations"] if "ipopt" in r else "-", err("ipopt"),
+                     cell("nelder_mead"), err("nelder_mead")])
+    out.append(md_table(header, rows))
+    big = [r for r in res["scaling"] if r["n"] == 10**6]
+    if big:
+        b = big[0]
+        out += ["", f"**Goal, 10^6 nodes in at most 0.1 s with J within 1e-10:** "
+                f"{fmt_time(b['projection']['time'])}, |J/J_exact - 1| = "
+                f"{abs(b['projection']['J'] / b['exact'] - 1):.1e}."]
+    for r in res["scaling"]:
+        if "sparse_kkt" in r and "projection" in r and r["n"] >= 1000:
+            last = r
+    if "last" in locals():
+        out.append(f"At n = {last['n']} the projection is "
+                   f"{fmt_ratio(last['sparse_kkt']['time'] / last['projection']['time'])} "
+                   "faster than the sparse KKT solve.")
+    pc = res["per_call"]
+    out += ["", "## Per-call planning: six joints on 101 nodes", "",
+            md_table(["call", "median time", "ratio to Ruckig"],
+                     [["JerkPlanner.plan", fmt_time(pc["plan"]),
+                       fmt_ratio(pc["plan"] / pc["ruckig"]) if pc["ruckig"] else "n/a"],
+                      ["minimize_jerk", fmt_time(pc["minimize_jerk"]),
+                       fmt_ratio(pc["minimize_jerk"] / pc["ruckig"]) if pc["ruckig"] else "n/a"],
+                      ["Ruckig.calculate (v 2, a 5, j 50)", fmt_time(pc["ruckig"]), "1x"]]),
+            "", "Goal: `plan` within 3x of Ruckig's `calculate`."]
+    th = res["throughput"]
+    rows = [[r["n"], r["batch"], f"{r['fresh']:.3g}", f"{r['reuse']:.3g}", f"{r['bound']:.3g}",
+             f"{r['bytes'] / 2**20:.0f} MiB"] for r in th["rows"]]
+    out += ["", "## Batch throughput of `JerkPlanner.nodes` (six-joint trajectories per second)",
+            "", md_table(["n", "batch", "new arrays", "reused buffer (`out=`)",
+                          "write-bandwidth bound", "output per batch"], rows), "",
+            "The bound is the rate at which this machine fills an array of the output's "
+            "size (measured in the same run): the GEMM itself is not the limit. "
+            + (f"Ruckig's `calculate` called in a loop: {th['ruckig_loop']:.3g} "
+               "trajectories per second." if th["ruckig_loop"] else "")]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    r = run(a.quick)
+    print(json.dumps(r, indent=1, default=float) if a.json else markdown(r))
