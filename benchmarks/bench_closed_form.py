@@ -53,11 +53,47 @@ def sparse_kkt(t, q1, qn, v1=0.0, vn=0.0):
     return float(alpha @ (E @ alpha))
 
 
-def ipopt_unconstrained(t):
-    if not hasattr(jk, "JerkProblem"):
-        return None
-    prob = jk.JerkProblem(t, CASE["q_start"], CASE["q_end"])
-    return prob.solve()
+def _scaling_row(n, dense_max, kkt_max, ipopt_max, nm_max):
+    t = np.linspace(CASE["t_start"], CASE["t_end"], n)
+    rec = {"n": n, "exact": exact_j(n)}
+    args = (t, CASE["q_start"], CASE["q_end"])
+
+    def proj():
+        return jk.minimize_jerk(*args)
+
+    def dense():
+        return jk.minimize_jerk_dense(*args, literal=True)
+
+    def kkt():
+        return sparse_kkt(*args)
+
+    rec["projection"] = {"time": timeit(proj, budget=1.0), "memory": peak_memory(proj),
+                         "J": proj().jerk_cost}
+    if n <= dense_max:
+        rec["dense"] = {"time": timeit(dense, repeat=3, budget=0.5),
+                        "memory": peak_memory(dense), "J": dense().jerk_cost}
+    if n <= kkt_max:
+        rec["sparse_kkt"] = {"time": timeit(kkt, repeat=3, budget=0.5),
+                             "memory": peak_memory(kkt), "J": kkt()}
+    if n <= ipopt_max:
+        t0 = time.perf_counter()
+        prob = jk.JerkProblem(*args)
+        build = time.perf_counter() - t0
+        sol = prob.solve(warm_start=False)
+        rec["ipopt"] = {"time": timeit(lambda: prob.solve(warm_start=False), repeat=3,
+                                       warmup=0, number=1),
+                        "build": build, "J": sol.jerk_cost, "iterations": sol.iterations}
+    if n <= nm_max:
+        t0 = time.perf_counter()
+        trig = jk.laws.trigonometric(CASE["q_start"], CASE["q_end"], CASE["t_start"],
+                                     CASE["t_end"])
+        q_nm, res = nelder_mead(t, trig(t))
+        rec["nelder_mead"] = {"time": time.perf_counter() - t0,
+                              "J": jk.ClampedCubicSpline(t, q_nm).jerk_cost,
+                              "nfev": int(res.nfev)}
+    print(f"  scaling n={n}: projection {fmt_time(rec['projection']['time'])}",
+          file=sys.stderr)
+    return rec
 
 
 def scaling(quick=False):
@@ -68,45 +104,8 @@ def scaling(quick=False):
     nm_max = 21 if quick else 401
     rows = []
     for n in ns:
-        t = np.linspace(CASE["t_start"], CASE["t_end"], n)
-        rec = {"n": n}
-        args = (t, CASE["q_start"], CASE["q_end"])
-        ref = jk.minimize_jerk(*args).jerk_cost
-        rec["projection"] = {"time": timeit(lambda: jk.minimize_jerk(*args), budget=1.0),
-                             "memory": peak_memory(lambda: jk.minimize_jerk(*args)),
-                             "J": ref}
-        if n <= dense_max:
-            rec["dense"] = {
-                "time": timeit(lambda: jk.minimize_jerk_dense(*args, literal=True),
-                               repeat=3, budget=0.5),
-                "memory": peak_memory(lambda: jk.minimize_jerk_dense(*args, literal=True)),
-                "J": jk.minimize_jerk_dense(*args, literal=True).jerk_cost,
-            }
-        if n <= kkt_max:
-            rec["sparse_kkt"] = {"time": timeit(lambda: sparse_kkt(*args), repeat=3,
-                                                budget=0.5),
-                                 "memory": peak_memory(lambda: sparse_kkt(*args)),
-                                 "J": sparse_kkt(*args)}
-        if n <= ipopt_max and hasattr(jk, "JerkProblem"):
-            t0 = time.perf_counter()
-            prob = jk.JerkProblem(*args)
-            build = time.perf_counter() - t0
-            sol = prob.solve()
-            rec["ipopt"] = {"time": timeit(lambda: prob.solve(), repeat=3, warmup=0,
-                                           number=1),
-                            "build": build, "J": sol.jerk_cost, "iterations": sol.iterations}
-        if n <= nm_max:
-            t0 = time.perf_counter()
-            q_nm, res = nelder_mead(t, jk.laws.trigonometric(CASE["q_start"], CASE["q_end"],
-                                                             CASE["t_start"],
-                                                             CASE["t_end"])(t))
-            el = time.perf_counter() - t0
-            rec["nelder_mead"] = {"time": el, "J": jk.ClampedCubicSpline(t, q_nm).jerk_cost,
-                                  "nfev": int(res.nfev)}
-        rec["exact"] = exact_j(n)
+        rec = _scaling_row(n, dense_max, kkt_max, ipopt_max, nm_max)
         rows.append(rec)
-        print(f"  scaling n={n}: projection {fmt_time(rec['projection']['time'])}",
-              file=sys.stderr)
     return rows
 
 

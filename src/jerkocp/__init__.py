@@ -8,6 +8,8 @@ See ``docs/`` and the paper (Lupu & Negroiu) for the mathematics.
 
 from . import laws, paper
 from ._closed_form import JerkPlanner, minimize_jerk, minimize_jerk_dense
+from ._limits import Limits
+from ._problem import JerkProblem, Solution
 from ._spline import ClampedCubicSpline
 from .exceptions import InfeasibleError, JerkOCPError, SolverError
 
@@ -18,6 +20,9 @@ __all__ = [
     "minimize_jerk",
     "minimize_jerk_dense",
     "JerkPlanner",
+    "Limits",
+    "JerkProblem",
+    "Solution",
     "laws",
     "paper",
     "JerkOCPError",
