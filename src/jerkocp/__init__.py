@@ -6,8 +6,9 @@ acceleration, jerk, position and torque limits as a CasADi/Ipopt NLP.
 See ``docs/`` and the paper (Lupu & Negroiu) for the mathematics.
 """
 
-from . import laws, paper
+from . import laws, paper, robots
 from ._closed_form import JerkPlanner, minimize_jerk, minimize_jerk_dense
+from ._dynamics import inverse_dynamics
 from ._limits import Limits
 from ._problem import JerkProblem, Solution
 from ._spline import ClampedCubicSpline
@@ -23,6 +24,8 @@ __all__ = [
     "Limits",
     "JerkProblem",
     "Solution",
+    "inverse_dynamics",
+    "robots",
     "laws",
     "paper",
     "JerkOCPError",

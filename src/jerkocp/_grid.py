@@ -73,7 +73,8 @@ class JointData:
         self.scalar = scalar
 
 
-def as_joint_values(n_dof: int | None = None, **named) -> JointData:
+def as_joint_values(n_dof: int | None = None, n_dof_name: str = "the other inputs",
+                    **named) -> JointData:
     """Normalise scalar or per-joint boundary values to arrays of one joint count.
 
     ``None`` values are passed through as ``None``. A value's joint count is its
@@ -97,7 +98,7 @@ def as_joint_values(n_dof: int | None = None, **named) -> JointData:
         if arr.ndim == 1:
             counts[name] = arr.size
     expected = n_dof
-    source = "the other inputs"
+    source = n_dof_name
     for name, count in counts.items():
         if count == 0:
             raise ValueError(f"`{name}` must not be empty.")

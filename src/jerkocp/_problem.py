@@ -139,6 +139,11 @@ class JerkProblem:
         Instants per interval of the dense check of the result (default 20, >= 20).
     max_refinements : int, optional
         Torque refinement rounds at most (default 4).
+    torque_margin : float, optional
+        Relative back-off of the torque bound at the sample instants (default 1e-4):
+        the torque between samples can exceed its value at the samples by a little,
+        and the margin usually absorbs that, saving a refinement round. The dense
+        check always uses the true limit.
 
     Examples
     --------
@@ -155,14 +160,15 @@ class JerkProblem:
 
     def __init__(self, times, q_start, q_end, v_start=0.0, v_end=0.0, *, limits=None,
                  robot=None, a_start=None, a_end=None, via=None, weights=None,
-                 time_weight=None, torque_samples=1, check_density=20, max_refinements=4):
+                 time_weight=None, torque_samples=1, check_density=20, max_refinements=4,
+                 torque_margin=1e-4):
         t = as_times(times)
         if t.size < 3:
             raise ValueError("`times` must have at least three nodes for the NLP "
                              "(use `minimize_jerk` on two).")
         robot_m = _robot_joints(robot)
-        jd = as_joint_values(robot_m, q_start=q_start, q_end=q_end, v_start=v_start,
-                             v_end=v_end, a_start=a_start, a_end=a_end)
+        jd = as_joint_values(robot_m, "`robot`", q_start=q_start, q_end=q_end,
+                             v_start=v_start, v_end=v_end, a_start=a_start, a_end=a_end)
         m = jd.n_dof
         via_times, via_q = _as_via(via, t, None if jd.scalar and robot_m is None else m)
         if via_q is not None and via_q.shape[1] != m:
@@ -201,7 +207,15 @@ class JerkProblem:
         self.torque_samples = int(torque_samples)
         self.check_density = int(check_density)
         self.max_refinements = int(max_refinements)
-        self._sym = SplineSymbols(t, m, len(via_times), free_time=time_weight is not None)
+        tm = as_array(torque_margin, "torque_margin")
+        if tm.ndim or not (0.0 <= tm < 0.5):
+            raise ValueError("`torque_margin` must be a scalar in [0, 0.5).")
+        self.torque_margin = float(tm)
+        # with inverse dynamics in the problem, MX keeps each torque sample one call of
+        # the RNEA function (and its derivatives), instead of inlining hundreds of copies
+        kind = ca.SX
+        self._sym = SplineSymbols(t, m, len(via_times), free_time=time_weight is not None,
+                                  kind=kind)
         self._user_g = []
         self._user_f = []
         self._cache = {}
@@ -285,9 +299,9 @@ class JerkProblem:
     def _torque_block(self, instants):
         S = self._sym
         q, v, a = (S.at(instants, nu) for nu in range(3))
-        fmap = self._rnea.map(len(instants))
+        fmap = self._rnea.map(len(instants), "serial")
         tau = fmap(q.T, v.T, a.T).T  # (N, m)
-        b = self.limits.max_torque
+        b = self.limits.max_torque * (1.0 - self.torque_margin)
         return (tau, -b, b)
 
     # ------------------------------------------------------------------ public hooks
@@ -333,7 +347,7 @@ class JerkProblem:
         ``expr`` is a CasADi expression in :attr:`variables` (for instance from
         :meth:`position`); ``lower`` and ``upper`` broadcast to its shape.
         """
-        expr = ca.SX(expr) if not isinstance(expr, ca.SX) else expr
+        expr = self._as_expr(expr)
         lo = np.broadcast_to(np.asarray(lower, float), expr.shape)
         up = np.broadcast_to(np.asarray(upper, float), expr.shape)
         if np.any(lo > up):
@@ -343,11 +357,20 @@ class JerkProblem:
 
     def add_cost(self, expr):
         """Add a scalar CasADi expression to the objective before solving."""
-        expr = ca.SX(expr) if not isinstance(expr, ca.SX) else expr
+        expr = self._as_expr(expr)
         if expr.numel() != 1:
             raise ValueError("`expr` must be a scalar expression.")
         self._user_f.append(expr)
         self._cache.clear()
+
+    def _as_expr(self, expr):
+        kind = self._sym.kind
+        if isinstance(expr, (ca.SX, ca.MX)):
+            if not isinstance(expr, kind):
+                raise TypeError(f"`expr` must be a casadi.{kind.__name__} expression of this "
+                                "problem's variables.")
+            return expr
+        return kind(expr)
 
     def set_boundary(self, q_start=None, q_end=None, v_start=None, v_end=None,
                      a_start=None, a_end=None, via_positions=None):
@@ -480,6 +503,14 @@ class JerkProblem:
         hit = self._cache.get(key)
         if hit is not None:
             return hit
+        built = None
+        if torque_instants is not None:
+            from ._torque import build_torque_nlp
+
+            built = build_torque_nlp(self, spec, torque_instants, False)
+        if built is not None:
+            self._cache[key] = built
+            return built
         g, lbg, ubg = self._assemble(torque_instants)
         f = self._objective()
         S = self._sym
@@ -604,17 +635,14 @@ class JerkProblem:
         return tau
 
     def _violating_instants(self, traj, torque_fn, scale):
-        """Per interval, the dense instant of the worst torque excess (reference grid)."""
+        """The dense-check instants where the torque exceeds its limit (reference grid):
+        the next round enforces the limit exactly where it was checked."""
         x = traj.x
         dense = _verify.dense_instants(x, self.check_density)
         tau = _verify.torque_along(torque_fn, traj, dense)
         excess = np.max(np.abs(tau) / self.limits.max_torque - 1.0, axis=1)
-        idx = np.clip(np.searchsorted(x, dense, side="right") - 1, 0, x.size - 2)
-        picks = []
-        for i in np.unique(idx[excess > _verify.RTOL]):
-            sel = np.flatnonzero(idx == i)
-            picks.append(dense[sel[np.argmax(excess[sel])]])
-        ref = self.times[0] + (np.asarray(picks) - self.times[0]) / scale
+        picks = dense[excess > _verify.RTOL]
+        ref = self.times[0] + (picks - self.times[0]) / scale
         return np.clip(ref, self.times[0], self.times[-1])
 
 

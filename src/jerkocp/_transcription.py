@@ -62,6 +62,7 @@ class SplineSymbols:
 
     Attributes
     ----------
+    kind : casadi.SX or casadi.MX  the symbol type (MX keeps inverse-dynamics calls whole)
     q_inner : SX (n-2, m)     interior node positions (decision variables)
     alpha : SX (n, m)         node accelerations (decision variables)
     scale : SX or float       time scale of the grid (a variable when the duration is free)
@@ -71,22 +72,23 @@ class SplineSymbols:
     q : SX (n, m)             all node positions (ends from the parameters)
     """
 
-    def __init__(self, t, m, n_via=0, free_time=False):
+    def __init__(self, t, m, n_via=0, free_time=False, kind=ca.SX):
+        self.kind = kind
         self.t = t
         self.n = n = t.size
         self.m = m
         self.h = np.diff(t)
-        self.q_inner = ca.SX.sym("q", n - 2, m)
-        self.alpha = ca.SX.sym("alpha", n, m)
+        self.q_inner = kind.sym("q", n - 2, m)
+        self.alpha = kind.sym("alpha", n, m)
         parts = [ca.vec(self.q_inner), ca.vec(self.alpha)]
         if free_time:
-            self.scale = ca.SX.sym("scale")
+            self.scale = kind.sym("scale")
             parts.append(self.scale)
         else:
             self.scale = 1.0
         self.free_time = free_time
         self.x = ca.vertcat(*parts)
-        self.p = ca.SX.sym("p", (6 + n_via) * m)
+        self.p = kind.sym("p", (6 + n_via) * m)
         rows = [self.p[k * m:(k + 1) * m].T for k in range(6 + n_via)]
         self.q_start, self.q_end, self.v_start, self.v_end, self.a_start, self.a_end = rows[:6]
         self.via_q = rows[6:]
@@ -143,9 +145,8 @@ class SplineSymbols:
         """
         n, w = self.n, 1.0 / self.h
         E = sp.diags([np.r_[w, 0] + np.r_[0, w], -w, -w], [0, 1, -1], shape=(n, n))
-        bv = ca.SX.zeros(n, self.m)
-        bv[0, :] = -self.v_start * self.scale
-        bv[n - 1, :] = self.v_end * self.scale
+        bv = ca.vertcat(-self.v_start * self.scale, self.kind.zeros(n - 2, self.m),
+                        self.v_end * self.scale)
         return bv - ca.mtimes(_dm(E), self.q)
 
     def spline_relations(self):

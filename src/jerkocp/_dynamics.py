@@ -1,0 +1,159 @@
+"""Inverse dynamics as a CasADi function, from a ``pinocchio.Model``.
+
+``pinocchio.casadi`` is used when it is importable. The PyPI wheel (``pin``) does not
+ship it, so otherwise the recursive Newton-Euler algorithm is written here in CasADi
+from the model's own joint placements, joint axes, inertias and gravity (revolute and
+prismatic joints), in Pinocchio's conventions: spatial motion ``(v, w)`` and force
+``(f, n)`` in each joint's local frame. CasADi then gives exact derivatives.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["inverse_dynamics"]
+
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+
+
+def _joint_kind(joint):
+    """('R' | 'P', unit axis) of a supported 1-DoF joint."""
+    name = joint.shortname()
+    if name in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+        return "R", np.array(_AXES[name[-1]])
+    if name in ("JointModelPX", "JointModelPY", "JointModelPZ"):
+        return "P", np.array(_AXES[name[-1]])
+    if name == "JointModelRevoluteUnaligned":
+        return "R", np.asarray(joint.extract().axis, dtype=float).ravel()
+    if name == "JointModelPrismaticUnaligned":
+        return "P", np.asarray(joint.extract().axis, dtype=float).ravel()
+    raise ValueError(f"joint type {name} is not supported (1-DoF revolute or prismatic only).")
+
+
+def _rotation(axis, angle):
+    """Rodrigues' rotation about a unit ``axis`` (numpy) by a symbolic ``angle``."""
+    K = ca.DM([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return ca.DM.eye(3) + ca.sin(angle) * K + (1 - ca.cos(angle)) * ca.mtimes(K, K)
+
+
+def _rnea_expression(model, q, v, a):
+    """tau (nv,) as an SX expression of q, v, a."""
+    njoints = model.njoints
+    vel = [None] * njoints  # (lin, ang) in local frames
+    acc = [None] * njoints
+    frc = [None] * njoints
+    placements = [None] * njoints
+    g = np.asarray(model.gravity.linear, dtype=float)
+    zero = ca.SX.zeros(3)
+    vel[0] = (zero, zero)
+    acc[0] = (ca.SX(-g), zero)  # gravity as a fictitious base acceleration
+    subspace = [None] * njoints
+    for i in range(1, njoints):
+        joint = model.joints[i]
+        kind, axis = _joint_kind(joint)
+        k = joint.idx_v
+        qi, vi, ai = q[k], v[k], a[k]
+        M = model.jointPlacements[i]
+        R0 = ca.DM(np.asarray(M.rotation))
+        p0 = ca.DM(np.asarray(M.translation))
+        u = ca.DM(axis)
+        if kind == "R":
+            R = ca.mtimes(R0, _rotation(axis, qi))
+            p = p0
+            S = (ca.DM.zeros(3), u)
+        else:
+            R = R0
+            p = p0 + ca.mtimes(R0, u) * qi
+            S = (u, ca.DM.zeros(3))
+        placements[i] = (R, p)  # parent <- child
+        subspace[i] = S
+        parent = model.parents[i]
+        # the parent's motion seen in this joint's frame: inverse SE3 action
+        pv, pw = vel[parent]
+        pa, pal = acc[parent]
+        Rt = R.T
+        w_c = ca.mtimes(Rt, pw)
+        v_c = ca.mtimes(Rt, pv - ca.cross(p, pw))
+        al_c = ca.mtimes(Rt, pal)
+        a_c = ca.mtimes(Rt, pa - ca.cross(p, pal))
+        vl, vw = v_c + S[0] * vi, w_c + S[1] * vi
+        vel[i] = (vl, vw)
+        # a_i = X a_parent + S qdd + v_i x (S qd)
+        sl, sw = S[0] * vi, S[1] * vi
+        cross_l = ca.cross(vw, sl) + ca.cross(vl, sw)
+        cross_w = ca.cross(vw, sw)
+        acc[i] = (a_c + S[0] * ai + cross_l, al_c + S[1] * ai + cross_w)
+        # f_i = I a_i + v_i x* I v_i  (Pinocchio's inertia: mass, lever c, I about c)
+        Y = model.inertias[i]
+        m = float(Y.mass)
+        c = ca.DM(np.asarray(Y.lever))
+        Ic = ca.DM(np.asarray(Y.inertia))
+
+        def inertia_times(lin, ang, m=m, c=c, Ic=Ic):
+            fl = m * (lin - ca.cross(c, ang))
+            return fl, ca.mtimes(Ic, ang) + ca.cross(c, fl)
+
+        fa_l, fa_w = inertia_times(*acc[i])
+        hv_l, hv_w = inertia_times(vl, vw)
+        frc[i] = [fa_l + ca.cross(vw, hv_l),
+                  fa_w + ca.cross(vw, hv_w) + ca.cross(vl, hv_l)]
+    tau = [None] * model.nv
+    for i in range(njoints - 1, 0, -1):
+        fl, fw = frc[i]
+        S = subspace[i]
+        tau[model.joints[i].idx_v] = ca.dot(S[0], fl) + ca.dot(S[1], fw)
+        parent = model.parents[i]
+        if parent > 0:
+            R, p = placements[i]
+            pfl = ca.mtimes(R, fl)
+            pfw = ca.mtimes(R, fw) + ca.cross(p, pfl)
+            frc[parent][0] = frc[parent][0] + pfl
+            frc[parent][1] = frc[parent][1] + pfw
+    return ca.vertcat(*tau)
+
+
+def inverse_dynamics(model) -> ca.Function:
+    """``casadi.Function("rnea", [q, v, a], [tau])`` for a ``pinocchio.Model``.
+
+    Equal to ``pinocchio.rnea(model, data, q, v, a)``; CasADi differentiates it
+    exactly. Uses ``pinocchio.casadi`` when available, else the recursive
+    Newton-Euler algorithm built here from the model's placements, axes and
+    inertias (1-DoF revolute and prismatic joints).
+
+    Examples
+    --------
+    >>> import numpy as np, pinocchio as pin, jerkocp as jk
+    >>> model = jk.robots.load("ur5")
+    >>> rnea = jk.inverse_dynamics(model)
+    >>> q, v, a = np.full(6, 0.3), np.full(6, -0.2), np.full(6, 0.5)
+    >>> ref = pin.rnea(model, model.createData(), q, v, a)
+    >>> bool(np.allclose(np.asarray(rnea(q, v, a)).ravel(), ref, rtol=1e-12, atol=1e-12))
+    True
+    """
+    for attr in ("nq", "nv", "joints", "jointPlacements", "inertias", "parents"):
+        if not hasattr(model, attr):
+            raise TypeError("`model` must be a pinocchio.Model.")
+    if model.nq != model.nv:
+        raise ValueError("`model` has joints with nq != nv (continuous, spherical or "
+                         "floating joints are not supported).")
+    for joint in list(model.joints)[1:]:
+        _joint_kind(joint)
+    q = ca.SX.sym("q", model.nv)
+    v = ca.SX.sym("v", model.nv)
+    a = ca.SX.sym("a", model.nv)
+    tau = _casadi_pinocchio(model, q, v, a)
+    if tau is None:
+        tau = _rnea_expression(model, q, v, a)
+    return ca.Function("rnea", [q, v, a], [tau], ["q", "v", "a"], ["tau"])
+
+
+def _casadi_pinocchio(model, q, v, a):
+    """tau from ``pinocchio.casadi`` when the installed Pinocchio has it, else None."""
+    try:
+        import pinocchio.casadi as cpin  # not in the PyPI wheels
+    except ImportError:
+        return None
+    cmodel = cpin.Model(model)
+    cdata = cmodel.createData()
+    return cpin.rnea(cmodel, cdata, q, v, a)
