@@ -6,7 +6,7 @@ acceleration, jerk, position and torque limits as a CasADi/Ipopt NLP.
 See ``docs/`` and the paper (Lupu & Negroiu) for the mathematics.
 """
 
-from . import laws, paper, robots
+from . import io, laws, paper, plotting, robots
 from ._closed_form import JerkPlanner, minimize_jerk, minimize_jerk_dense
 from ._dynamics import inverse_dynamics
 from ._limits import Limits
@@ -26,6 +26,8 @@ __all__ = [
     "Solution",
     "inverse_dynamics",
     "robots",
+    "io",
+    "plotting",
     "laws",
     "paper",
     "JerkOCPError",

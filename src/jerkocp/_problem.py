@@ -459,13 +459,13 @@ class JerkProblem:
             for k in ("v_start", "v_end"):
                 j = np.flatnonzero(np.abs(b[k]) > lim.max_velocity * (1 + _verify.RTOL))
                 if j.size:
-                    raise InfeasibleError(f"`{k}` exceeds `max_velocity` on joint {j[0]}.")
+                    raise InfeasibleError(f"`{k}` exceeds `max_velocity` on joint index {j[0]}.")
             if self.time_weight is None:
                 need = np.abs(b["q_end"] - b["q_start"]) / T
                 j = np.flatnonzero(need > lim.max_velocity)
                 if j.size:
                     raise InfeasibleError(
-                        f"`max_velocity` {lim.max_velocity[j[0]]:g} on joint {j[0]} is below "
+                        f"`max_velocity` {lim.max_velocity[j[0]]:g} on joint index {j[0]} is below "
                         f"the average speed {need[j[0]]:g} the motion needs in {T:g} s.")
         if lim.max_acceleration is not None:
             for k in ("a_start", "a_end"):
@@ -490,7 +490,7 @@ class JerkProblem:
                 j = np.flatnonzero(np.abs(tau) > lim.max_torque * (1 + _verify.RTOL))
                 if j.size:
                     raise InfeasibleError(
-                        f"`max_torque` {lim.max_torque[j[0]]:g} on joint {j[0]} is below "
+                        f"`max_torque` {lim.max_torque[j[0]]:g} on joint index {j[0]} is below "
                         f"the torque {abs(tau[j[0]]):g} needed at the {end} "
                         f"(gravity load and the fixed end acceleration).")
 

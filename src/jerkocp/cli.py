@@ -6,11 +6,10 @@ import argparse
 import json
 import sys
 
-__all__ = ["main"]
+__all__ = ["main", "CommandError"]
 
 
-class CommandError(Exception):
-    """A user-facing failure: printed as one line on stderr, exit status 2."""
+from ._cli_more import CommandError
 
 
 def _cmd_table1(args) -> int:

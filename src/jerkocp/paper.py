@@ -22,7 +22,8 @@ from . import laws
 from ._closed_form import jerk_cost_of_nodes, minimize_jerk
 from ._spline import ClampedCubicSpline
 
-__all__ = ["CASE", "STEPS", "grid", "table1", "format_table1", "nelder_mead", "methods"]
+__all__ = ["CASE", "STEPS", "FIG3_STEPS", "grid", "table1", "format_table1", "nelder_mead",
+           "methods", "fig2_data", "fig3_data"]
 
 #: The paper's test motion (section 7).
 CASE = {"t_start": 0.0, "t_end": 2.0, "q_start": 0.2, "q_end": 0.8, "v_start": 0.0,
@@ -124,3 +125,28 @@ def format_table1(table: dict, digits: int = 4) -> str:
     lines.append("  ".join("-" * w for w in widths))
     lines.extend(fmt(row) for row in body)
     return "\n".join(lines)
+
+
+def fig2_data(h: float = 0.02, oversample: int = 10) -> dict:
+    """Fig. 2's curves: every motion of section 7 on the grid of step ``h``, sampled
+    every ``h / oversample`` (the paper: 0.1 h), as ``{"h", "dt", "methods": {name:
+    {"t", "q", "v", "a", "j"}}}``."""
+    dt = h / oversample
+    span = CASE["t_end"] - CASE["t_start"]
+    t = np.linspace(CASE["t_start"], CASE["t_end"], int(round(span / dt)) + 1)
+    out = {}
+    for name, (_, _, obj) in methods(h).items():
+        out[name] = {"t": t}
+        for k, nu in zip("qvaj", range(4), strict=True):
+            out[name][k] = np.asarray(obj(t, nu), dtype=float)
+    return {"h": h, "dt": dt, "methods": out}
+
+
+#: steps of Fig. 3 (s)
+FIG3_STEPS = (0.4, 0.25, 0.2, 0.1, 0.05, 0.04, 0.02)
+
+
+def fig3_data(steps=FIG3_STEPS) -> dict:
+    """Fig. 3's curves: the jerk integral of every method against the step."""
+    tab = table1(steps)
+    return {"steps": tab["steps"], "values": {r["method"]: r["values"] for r in tab["rows"]}}
