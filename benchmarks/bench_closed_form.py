@@ -97,15 +97,18 @@ def _scaling_row(n, dense_max, kkt_max, ipopt_max, nm_max):
 
 
 def scaling(quick=False):
-    ns = [11, 101, 1001] if quick else [11, 101, 1001, 10**4, 10**5, 10**6]
+    ns = [11, 101, 1001] if quick else [11, 31, 101, 301, 1001, 10**4, 10**5, 10**6]
     dense_max = 101 if quick else 2001
     kkt_max = 1001 if quick else 10**6
     ipopt_max = 101 if quick else 10**4
-    nm_max = 21 if quick else 401
+    nm_max = 21 if quick else 10**4
     rows = []
     for n in ns:
         rec = _scaling_row(n, dense_max, kkt_max, ipopt_max, nm_max)
         rows.append(rec)
+        # Nelder-Mead grows faster than n^2: stop before a run would pass a minute
+        if "nelder_mead" in rec and rec["nelder_mead"]["time"] * (10 ** 2.5) > 60.0:
+            nm_max = min(nm_max, n)
     return rows
 
 

@@ -89,7 +89,7 @@ def test_gravity_exceeding_limits_are_infeasible():
     q0 = np.array([0.0, -1.2, 1.0, -0.5, 0.3, 0.0])
     q1 = np.array([1.5, -0.4, 0.2, -1.5, -0.8, 1.0])
     low = [150.0, 5.0, 150.0, 28.0, 28.0, 28.0]  # joint 2 holds ~30 N m of gravity
-    with pytest.raises(InfeasibleError, match="`max_torque` 5 on joint 1"):
+    with pytest.raises(InfeasibleError, match="`max_torque` 5 on joint index 1 is below"):
         JerkProblem(t, q0, q1, robot=ur5, limits=Limits(max_torque=low),
                     a_start=0.0, a_end=0.0).solve()
     with pytest.raises(InfeasibleError) as info:  # free end accelerations: Ipopt's verdict
