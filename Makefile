@@ -17,14 +17,14 @@ demo: $(STAMP)
 	$(BIN)/jerkocp demo --out demo-output
 
 test: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks examples
+	$(BIN)/ruff check src tests benchmarks examples docs/make_api.py
 	$(BIN)/python -m pytest src tests
 
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest src tests -m "not slow"
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks examples
+	$(BIN)/ruff check src tests benchmarks examples docs/make_api.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py

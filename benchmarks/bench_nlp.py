@@ -49,11 +49,13 @@ def by_kind(quick=False):
             prob = jk.JerkProblem(t, 0.2, 0.8, limits=jk.Limits(**lim))
             sol = prob.solve()
             build = time.perf_counter() - t0 - sol.solve_time
-            _, solve = _solve_stats(prob, 3 if quick else 5)
+            cold, solve = _solve_stats(prob, 3 if quick else 5, warm_start=False)
             closed = timeit(lambda t=t: jk.minimize_jerk(t, 0.2, 0.8), budget=0.2)
+            planner = jk.JerkPlanner(t)
+            plan = timeit(lambda p=planner: p.plan(0.2, 0.8), budget=0.2)
             rows.append({"kind": kind, "n": n, "build": build, "solve": solve,
-                         "iterations": sol.iterations, "J": sol.jerk_cost,
-                         "closed": closed})
+                         "iterations": cold.iterations, "J": sol.jerk_cost,
+                         "closed": closed, "plan": plan})
         print(f"  bench_nlp: {kind}", file=sys.stderr)
     return rows
 
@@ -111,22 +113,27 @@ def markdown(res) -> str:
     out = ["## The NLP: build, solve, iterations", "",
            "The paper's motion (0.2 -> 0.8 rad, 2 s). Build = the transcription and the "
            "solver set-up (first call); solve = median wall time of the solver call over "
-           "repeated solves of the built problem (warm start from the closed form); "
-           "closed form = `minimize_jerk` on the same grid, timed in the same run.", ""]
+           "repeated solves of the built problem, started cold (not from the closed form, "
+           "which would make the unconstrained case 0 iterations); the closed form is "
+           "timed in the same run from scratch (`minimize_jerk`) and, like the NLP, "
+           "built once per grid (`JerkPlanner.plan`). J is the solution's (the "
+           "unconstrained one equals the closed form's to 1e-12).", ""]
     rows = [[r["kind"], r["n"], fmt_time(r["build"]), fmt_time(r["solve"]),
-             r["iterations"], f"{r['J']:.6g}", fmt_time(r["closed"]),
-             fmt_ratio(r["solve"] / r["closed"])] for r in res["kinds"]]
-    out.append(md_table(["limits", "n", "build", "solve (Ipopt)", "iterations", "J",
-                         "closed form", "NLP / closed form"], rows))
+             r["iterations"], f"{r['J']:.6g}", fmt_time(r["closed"]), fmt_time(r["plan"]),
+             fmt_ratio(r["solve"] / r["closed"]), fmt_ratio(r["solve"] / r["plan"])]
+            for r in res["kinds"]]
+    out.append(md_table(["limits", "n", "build", "solve (Ipopt, cold)", "iterations", "J",
+                         "minimize_jerk", "JerkPlanner.plan", "NLP / minimize_jerk",
+                         "NLP / plan"], rows))
     v101 = [r for r in res["kinds"] if r["kind"] == "velocity" and r["n"] == 101]
     none101 = [r for r in res["kinds"] if r["kind"] == "none" and r["n"] == 101]
     if v101 and none101:
-        out += ["", f"**Goals at n = 101:** velocity-limited solve "
-                f"{fmt_time(v101[0]['solve'])} (goal < 50 ms); the closed form is "
-                f"{fmt_ratio(none101[0]['solve'] / none101[0]['closed'])} faster than Ipopt "
-                "on the unconstrained problem and "
-                f"{fmt_ratio(v101[0]['solve'] / v101[0]['closed'])} faster than the "
-                "velocity-limited NLP (goal: at least 100x)."]
+        a, b = none101[0], v101[0]
+        out += ["", f"**Goals at n = 101:** velocity-limited solve {fmt_time(b['solve'])} "
+                "(goal < 50 ms). On the same unconstrained problem the closed form is "
+                f"{fmt_ratio(a['solve'] / a['plan'])} faster than Ipopt when both are built "
+                f"once ({fmt_ratio(a['solve'] / a['closed'])} for `minimize_jerk` from "
+                "scratch, which pays the grid's set-up each call; goal: at least 100x)."]
     out += ["", "### QP plugins on the velocity- and acceleration-limited problem (n = 101)",
             ""]
     rows = []

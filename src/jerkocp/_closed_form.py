@@ -95,9 +95,26 @@ class _Projection:
             kkt[:m, :m] = gram
             kkt[:m, m] = kkt[m, :m] = self.g
         self.kkt = kkt
-        self.kkt_pinv = np.linalg.pinv(kkt, rcond=1e-13)
+        self._kkt_pinv = None
         unknowns = hn.size + (0 if fix_start else 1)
         self.overdetermined = unknowns < kkt.shape[0] - (0 if fix_start else 1)
+
+    def _kkt_solve(self, rhs):
+        """Solve the tiny KKT system; a singular one (fewer intervals than conditions,
+        e.g. two nodes) goes through the pseudo-inverse, whose minimum-norm multipliers
+        still give the unique jerk when the conditions are consistent."""
+        kkt = self.kkt
+        if self._kkt_pinv is None:
+            try:
+                sol = np.linalg.solve(kkt, rhs)
+                scale = 1.0 + np.abs(rhs).max(initial=0.0)
+                if np.all(np.isfinite(sol)) and np.abs(sol).max(initial=0.0) < 1e12 * scale:
+                    return sol, kkt @ sol - rhs
+            except np.linalg.LinAlgError:
+                pass
+            self._kkt_pinv = np.linalg.pinv(kkt, rcond=1e-13)
+        sol = self._kkt_pinv @ rhs
+        return sol, kkt @ sol - rhs
 
     def solve(self, q1, qn, v1, vn, a1=None, an=None, via_q=None):
         """Optimal (alpha_1, u) in normalised units for columns of boundary data.
@@ -116,12 +133,10 @@ class _Projection:
         if self.fix_start:
             a1n = a1 * T * T
             r -= np.outer(self.g, a1n)
-            lam = self.kkt_pinv @ r
-            residual = self.kkt @ lam - r
+            lam, residual = self._kkt_solve(r)
         else:
             rhs_ = np.vstack([r, np.zeros((1, r.shape[1]))])
-            sol = self.kkt_pinv @ rhs_
-            residual = self.kkt @ sol - rhs_
+            sol, residual = self._kkt_solve(rhs_)
             lam, a1n = sol[:-1], sol[-1]
         scale = 1.0 + np.max(np.abs(r))
         if np.max(np.abs(residual), initial=0.0) > 1e-8 * scale:
@@ -380,7 +395,12 @@ class JerkPlanner:
                 k = a.size
             elif ta is not float and ta is not int:
                 return None
-        if k is None or k == 0 or (self._acc_joints is not None and k != self._acc_joints):
+        if k is None:
+            if self._acc_joints is not None:
+                return None
+            x = np.array(args, dtype=float).reshape(4, 1)
+            return x if math.isfinite(x.sum()) else None
+        if k == 0 or (self._acc_joints is not None and k != self._acc_joints):
             return None
         x = np.empty((4, k))
         x[0], x[1], x[2], x[3] = args
@@ -398,7 +418,7 @@ class JerkPlanner:
         """
         args = (q_start, q_end, v_start, v_end)
         x = self._fast_inputs(args)
-        scalar = False
+        scalar = x is not None and all(type(a) is not np.ndarray for a in args)
         if x is None:
             jd = as_joint_values(self._acc_joints, q_start=q_start, q_end=q_end,
                                  v_start=v_start, v_end=v_end)

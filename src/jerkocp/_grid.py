@@ -6,6 +6,8 @@ message: ``ValueError`` or ``TypeError`` naming the argument in backticks.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["as_array", "as_times", "as_joint_values", "as_positions", "JointData"]
@@ -87,6 +89,11 @@ def as_joint_values(n_dof: int | None = None, n_dof_name: str = "the other input
         if value is None:
             arrays[name] = None
             continue
+        if type(value) is float or type(value) is int:  # the common case, fast
+            if not math.isfinite(value):
+                raise ValueError(f"`{name}` must contain only finite values.")
+            arrays[name] = np.array(float(value))
+            continue
         arr = as_array(value, name)
         if arr.ndim > 1:
             raise ValueError(
@@ -110,10 +117,14 @@ def as_joint_values(n_dof: int | None = None, n_dof_name: str = "the other input
             )
     scalar = not counts and n_dof is None
     m = 1 if expected is None else expected
-    out = {
-        k: (None if v is None else np.broadcast_to(v, (m,)).astype(float))
-        for k, v in arrays.items()
-    }
+    out = {}
+    for k, v in arrays.items():
+        if v is None:
+            out[k] = None
+        elif v.ndim == 0:
+            out[k] = np.full(m, float(v))
+        else:
+            out[k] = v.astype(float, copy=True)
     return JointData(out, m, scalar)
 
 
