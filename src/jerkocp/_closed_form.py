@@ -354,6 +354,7 @@ class JerkPlanner:
         if self._offset is not None:
             op, ov, oa, oj = self._offset
             self._coef_offset = np.stack([oj / 6.0, 0.5 * oa[:-1], ov[:-1], op[:-1]])
+        self._coef_shape = (4, t.size - 1)
         # nodes(): one GEMM from (batch*n_dof, 4) to positions and accelerations
         self._nodes_mat_t = np.ascontiguousarray(
             np.concatenate([self._pos, self._acc], axis=0).T)  # (4, 2n)
@@ -384,31 +385,32 @@ class JerkPlanner:
         return arrays, shape
 
     def _fast_inputs(self, args):
-        """(4, k) boundary data when every argument is a float, an int or a finite 1-D
-        float64 array of one length; ``None`` sends the caller to full validation."""
+        """``(x (4, k), scalar)`` when every argument is a float, an int or a finite 1-D
+        float64 array of one length; ``(None, False)`` sends the caller to full
+        validation."""
         k = None
         for a in args:
             ta = type(a)
             if ta is np.ndarray:
                 if a.dtype != np.float64 or a.ndim != 1 or (k is not None and a.size != k):
-                    return None
+                    return None, False
                 k = a.size
             elif ta is not float and ta is not int:
-                return None
+                return None, False
         if k is None:
             if self._acc_joints is not None:
-                return None
+                return None, False
             x = np.array(args, dtype=float).reshape(4, 1)
-            return x if math.isfinite(x.sum()) else None
+            return (x, True) if math.isfinite(x.sum()) else (None, False)
         if k == 0 or (self._acc_joints is not None and k != self._acc_joints):
-            return None
+            return None, False
         x = np.empty((4, k))
         x[0], x[1], x[2], x[3] = args
         # a NaN or inf makes the sum non-finite; an overflowing finite sum only sends
         # the call down the slow path, which accepts it
         if not math.isfinite(x.sum()):
-            return None
-        return x
+            return None, False
+        return x, False
 
     def plan(self, q_start, q_end, v_start=0.0, v_end=0.0):
         """The jerk-optimal spline for one set of boundary data.
@@ -416,15 +418,13 @@ class JerkPlanner:
         Parameters are as for :func:`minimize_jerk` (scalars or per-joint arrays).
         Returns a :class:`ClampedCubicSpline`.
         """
-        args = (q_start, q_end, v_start, v_end)
-        x = self._fast_inputs(args)
-        scalar = x is not None and all(type(a) is not np.ndarray for a in args)
+        x, scalar = self._fast_inputs((q_start, q_end, v_start, v_end))
         if x is None:
             jd = as_joint_values(self._acc_joints, q_start=q_start, q_end=q_end,
                                  v_start=v_start, v_end=v_end)
             x = np.stack([jd.values[k] for k in ("q_start", "q_end", "v_start", "v_end")])
             scalar = jd.scalar
-        coef = self._coef.dot(x).reshape(4, self.times.size - 1, x.shape[1])
+        coef = self._coef.dot(x).reshape(self._coef_shape + (x.shape[1],))
         if self._offset is not None:
             coef += self._coef_offset
         if scalar:
