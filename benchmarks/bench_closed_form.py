@@ -103,11 +103,13 @@ def scaling(quick=False):
     ipopt_max = 101 if quick else 10**4
     nm_max = 21 if quick else 10**4
     rows = []
-    for n in ns:
+    for k, n in enumerate(ns):
         rec = _scaling_row(n, dense_max, kkt_max, ipopt_max, nm_max)
         rows.append(rec)
-        # Nelder-Mead grows faster than n^2: stop before a run would pass a minute
-        if "nelder_mead" in rec and rec["nelder_mead"]["time"] * (10 ** 2.5) > 60.0:
+        # Nelder-Mead grows about like n^3 here: skip the next size if it would pass a
+        # minute
+        nxt = ns[k + 1] if k + 1 < len(ns) else n
+        if "nelder_mead" in rec and rec["nelder_mead"]["time"] * (nxt / n) ** 3 > 60.0:
             nm_max = min(nm_max, n)
     return rows
 

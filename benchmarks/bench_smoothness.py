@@ -204,17 +204,16 @@ def markdown(res, figdir=None) -> str:
             table.append(r)
         out += [f"### {case['name']}", "", md_table(header, table), ""]
     if figdir is not None:
-        out.append(_plot(res, figdir))
+        out += [_plot(item, figdir) for item in res]
     return "\n".join(out)
 
 
-def _plot(res, figdir):
+def _plot(item, figdir):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    item = res[-1] if len(res) > 1 else res[0]
     rows = item["rows"]
     has_tau = "tau" in rows["jerkocp"]
     fig, axes = plt.subplots(2 if has_tau else 1, 1, figsize=(9, 6.5 if has_tau else 3.5),

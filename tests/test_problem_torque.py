@@ -125,3 +125,15 @@ def test_callable_and_function_robots(appendix):
     b = JerkProblem(t, APPENDIX_Q0, APPENDIX_Q1, robot=lambda q, v, a: rnea(q, v, a),
                     limits=lim).solve()
     np.testing.assert_allclose(a.jerk_cost, b.jerk_cost, rtol=1e-7)
+
+
+def test_without_compiled_kernels_the_sx_path_gives_the_same_plan(appendix, monkeypatch):
+    import jerkocp._torque as torque
+
+    t = np.linspace(0.0, 3.0, 11)
+    lim = Limits(max_torque=[420.0, 14000, 2000, 400, 100, 40])
+    fast = JerkProblem(t, APPENDIX_Q0, APPENDIX_Q1, robot=appendix, limits=lim).solve()
+    monkeypatch.setattr(torque, "kernels", lambda rnea: None)
+    slow = JerkProblem(t, APPENDIX_Q0, APPENDIX_Q1, robot=appendix, limits=lim).solve()
+    np.testing.assert_allclose(slow.jerk_cost, fast.jerk_cost, rtol=1e-6)
+    np.testing.assert_allclose(slow.trajectory.c, fast.trajectory.c, rtol=1e-5, atol=1e-6)

@@ -211,11 +211,8 @@ class JerkProblem:
         if tm.ndim or not (0.0 <= tm < 0.5):
             raise ValueError("`torque_margin` must be a scalar in [0, 0.5).")
         self.torque_margin = float(tm)
-        # with inverse dynamics in the problem, MX keeps each torque sample one call of
-        # the RNEA function (and its derivatives), instead of inlining hundreds of copies
-        kind = ca.SX
-        self._sym = SplineSymbols(t, m, len(via_times), free_time=time_weight is not None,
-                                  kind=kind)
+        # SX throughout; torque samples get compiled kernels instead (see _torque.py)
+        self._sym = SplineSymbols(t, m, len(via_times), free_time=time_weight is not None)
         self._user_g = []
         self._user_f = []
         self._cache = {}
@@ -507,7 +504,7 @@ class JerkProblem:
         if torque_instants is not None:
             from ._torque import build_torque_nlp
 
-            built = build_torque_nlp(self, spec, torque_instants, False)
+            built = build_torque_nlp(self, spec, torque_instants)
         if built is not None:
             self._cache[key] = built
             return built
@@ -614,16 +611,15 @@ class JerkProblem:
 
     def _trajectory(self, x):
         S = self._sym
-        q_inner, alpha, scale = S.unpack(x)
+        q_inner, _, scale = S.unpack(x)
         b = self._bound
         q = np.vstack([b["q_start"][None], q_inner, b["q_end"][None]])
         t = self.times[0] + scale * (self.times - self.times[0])
-        # the node accelerations are exact solutions of K alpha = B only to the solver's
-        # tolerance: rebuild them from the nodes so the trajectory is an exact spline
+        # the solver's node accelerations solve K alpha = B only to its tolerance:
+        # rebuild them from the nodes so the trajectory is an exact spline
         traj = ClampedCubicSpline(t, q[:, 0] if self._scalar else q,
                                   b["v_start"][0] if self._scalar else b["v_start"],
                                   b["v_end"][0] if self._scalar else b["v_end"])
-        del alpha
         return traj, scale
 
     def _numeric_torque(self):

@@ -28,9 +28,11 @@ _KERNELS: dict = {}
 
 
 def _cache_dir() -> Path:
-    base = os.environ.get("JERKOCP_CACHE") or os.environ.get("XDG_CACHE_HOME")
-    root = Path(base) if base else Path.home() / ".cache"
-    path = root / "jerkocp" if not os.environ.get("JERKOCP_CACHE") else root
+    if os.environ.get("JERKOCP_CACHE"):
+        path = Path(os.environ["JERKOCP_CACHE"])
+    else:
+        base = os.environ.get("XDG_CACHE_HOME")
+        path = (Path(base) if base else Path.home() / ".cache") / "jerkocp"
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = path / ".write-test"
@@ -98,7 +100,7 @@ def _blockdiag(mat, rows, cols):
     return ca.diagcat(*blocks)
 
 
-def build_torque_nlp(prob, spec, instants, is_qp_rest):
+def build_torque_nlp(prob, spec, instants):
     """An Ipopt solver for ``prob`` with torque samples at ``instants`` and compiled
     derivatives; ``(solver, lbg, ubg)`` or ``None`` when kernels are unavailable."""
     S = prob._sym
