@@ -11,7 +11,7 @@ import time
 import tracemalloc
 from importlib import metadata
 
-__all__ = ["timeit", "peak_memory", "machine", "md_table", "fmt_time", "fmt_ratio"]
+__all__ = ["timeit", "timeit_pair", "peak_memory", "machine", "md_table", "fmt_time", "fmt_ratio"]
 
 
 def timeit(fn, repeat=7, number=None, budget=0.5, warmup=1):
@@ -40,6 +40,34 @@ def timeit(fn, repeat=7, number=None, budget=0.5, warmup=1):
         if gc_was:
             gc.enable()
     return statistics.median(samples)
+
+
+def timeit_pair(fa, fb, repeat=15, budget=1.0):
+    """Median times of ``fa`` and ``fb`` from interleaved samples (a, b, a, b, ...), so
+    that both sides of a ratio see the same machine load; also the median of the
+    per-pair ratios ``a / b``."""
+    for f in (fa, fb, fa, fb):
+        f()
+    t0 = time.perf_counter()
+    fa()
+    fb()
+    one = max(time.perf_counter() - t0, 1e-7)
+    number = max(1, int(budget / repeat / one))
+    ta, tb = [], []
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(repeat):
+            for f, acc in ((fa, ta), (fb, tb)):
+                t0 = time.perf_counter()
+                for _ in range(number):
+                    f()
+                acc.append((time.perf_counter() - t0) / number)
+    finally:
+        if gc_was:
+            gc.enable()
+    ratios = [a / b for a, b in zip(ta, tb, strict=True)]
+    return statistics.median(ta), statistics.median(tb), statistics.median(ratios)
 
 
 def peak_memory(fn):

@@ -19,7 +19,7 @@ import jerkocp as jk
 from jerkocp.paper import CASE, nelder_mead
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from _common import fmt_ratio, fmt_time, md_table, peak_memory, timeit  # noqa: E402
+from _common import fmt_ratio, fmt_time, md_table, peak_memory, timeit, timeit_pair  # noqa: E402,I001
 
 
 def exact_j(n):
@@ -134,13 +134,13 @@ def per_call(quick=False):
     p = jk.JerkPlanner(t)
     q0 = np.zeros(6)
     q1 = np.array([0.6, -0.4, 0.9, 1.2, -0.8, 0.5])
-    budget = 0.2 if quick else 1.0
-    rec = {"plan": timeit(lambda: p.plan(q0, q1), budget=budget),
-           "minimize_jerk": timeit(lambda: jk.minimize_jerk(t, q0, q1), budget=budget)}
+    budget = 0.3 if quick else 2.0
+    rec = {"minimize_jerk": timeit(lambda: jk.minimize_jerk(t, q0, q1), budget=budget)}
     try:
-        rec["ruckig"] = timeit(_ruckig_calc(q0, q1), budget=budget)
+        rec["plan"], rec["ruckig"], rec["ratio"] = timeit_pair(
+            lambda: p.plan(q0, q1), _ruckig_calc(q0, q1), budget=budget)
     except ImportError:
-        rec["ruckig"] = None
+        rec["plan"], rec["ruckig"], rec["ratio"] = timeit(lambda: p.plan(q0, q1)), None, None
     return rec
 
 
@@ -222,11 +222,13 @@ def markdown(res) -> str:
     out += ["", "## Per-call planning: six joints on 101 nodes", "",
             md_table(["call", "median time", "ratio to Ruckig"],
                      [["JerkPlanner.plan", fmt_time(pc["plan"]),
-                       fmt_ratio(pc["plan"] / pc["ruckig"]) if pc["ruckig"] else "n/a"],
+                       fmt_ratio(pc["ratio"]) if pc["ruckig"] else "n/a"],
                       ["minimize_jerk", fmt_time(pc["minimize_jerk"]),
                        fmt_ratio(pc["minimize_jerk"] / pc["ruckig"]) if pc["ruckig"] else "n/a"],
                       ["Ruckig.calculate (v 2, a 5, j 50)", fmt_time(pc["ruckig"]), "1x"]]),
-            "", "Goal: `plan` within 3x of Ruckig's `calculate`."]
+            "", "`plan` and `calculate` are timed in interleaved samples; the ratio is the "
+            "median of the per-sample ratios. Goal: `plan` within 3x of Ruckig's "
+            "`calculate`."]
     th = res["throughput"]
     rows = [[r["n"], r["batch"], f"{r['fresh']:.3g}", f"{r['reuse']:.3g}", f"{r['bound']:.3g}",
              f"{r['bytes'] / 2**20:.0f} MiB"] for r in th["rows"]]

@@ -148,6 +148,11 @@ def test_planner_equals_minimize_jerk(rng):
         q, acc = p.nodes(q0, q1, v0, v1)
         np.testing.assert_allclose(q, ref.positions, atol=1e-9)
         np.testing.assert_allclose(acc, ref.accelerations, atol=1e-8)
+        # rest to rest takes a shorter path through plan(): the same result
+        rest = minimize_jerk(t, q0, q1, 0.0, 0.0, *a)
+        np.testing.assert_allclose(p.plan(q0, q1).c, rest.c, rtol=1e-9, atol=1e-9)
+        with pytest.raises(ValueError, match="`q_end`.*finite"):
+            p.plan(q0, np.full(3, np.nan))
     p = JerkPlanner(t)
     s = p.plan(0.2, 0.8)
     assert s.c.shape == (4, 100) and isinstance(s.jerk_cost, float)

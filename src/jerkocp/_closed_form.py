@@ -355,6 +355,7 @@ class JerkPlanner:
             op, ov, oa, oj = self._offset
             self._coef_offset = np.stack([oj / 6.0, 0.5 * oa[:-1], ov[:-1], op[:-1]])
         self._coef_shape = (4, t.size - 1)
+        self._coef_q = np.ascontiguousarray(self._coef[:, :2])
         # nodes(): one GEMM from (batch*n_dof, 4) to positions and accelerations
         self._nodes_mat_t = np.ascontiguousarray(
             np.concatenate([self._pos, self._acc], axis=0).T)  # (4, 2n)
@@ -418,6 +419,19 @@ class JerkPlanner:
         Parameters are as for :func:`minimize_jerk` (scalars or per-joint arrays).
         Returns a :class:`ClampedCubicSpline`.
         """
+        if (type(q_start) is np.ndarray and type(q_end) is np.ndarray
+                and (type(v_start) is float or type(v_start) is int) and v_start == 0
+                and (type(v_end) is float or type(v_end) is int) and v_end == 0
+                and q_start.dtype == np.float64 and q_end.dtype == np.float64
+                and q_start.ndim == 1 and q_start.shape == q_end.shape and q_start.size
+                and (self._acc_joints is None or q_start.size == self._acc_joints)):
+            # rest to rest, the common case: two of the four basis columns
+            x = np.array((q_start, q_end))
+            if math.isfinite(x.sum()):
+                coef = self._coef_q.dot(x).reshape(self._coef_shape + (x.shape[1],))
+                if self._offset is not None:
+                    coef += self._coef_offset
+                return ClampedCubicSpline.construct_fast(coef, self.times, True, 0)
         x, scalar = self._fast_inputs((q_start, q_end, v_start, v_end))
         if x is None:
             jd = as_joint_values(self._acc_joints, q_start=q_start, q_end=q_end,
