@@ -137,3 +137,15 @@ def test_without_compiled_kernels_the_sx_path_gives_the_same_plan(appendix, monk
     slow = JerkProblem(t, APPENDIX_Q0, APPENDIX_Q1, robot=appendix, limits=lim).solve()
     np.testing.assert_allclose(slow.jerk_cost, fast.jerk_cost, rtol=1e-6)
     np.testing.assert_allclose(slow.trajectory.c, fast.trajectory.c, rtol=1e-5, atol=1e-6)
+
+
+def test_free_duration_with_torque_limits():
+    ur5 = jk.robots.load("ur5")
+    t = np.linspace(0.0, 2.0, 11)
+    q0 = np.array([0.0, -1.2, 1.0, -0.5, 0.3, 0.0])
+    q1 = np.array([1.5, -0.4, 0.2, -1.5, -0.8, 1.0])
+    lim = Limits(max_torque=[3.0, 150.0, 150.0, 0.3, 0.4, 28.0])
+    sol = JerkProblem(t, q0, q1, robot=ur5, limits=lim, time_weight=20.0).solve()
+    ts, tau = dense_torque(ur5, sol.trajectory)
+    assert np.all(np.abs(tau) <= lim.max_torque * (1 + 1e-6))
+    assert sol.objective == pytest.approx(20.0 * sol.duration + sol.jerk_cost.sum(), rel=1e-7)
