@@ -120,20 +120,25 @@ def markdown(res) -> str:
            "unconstrained one equals the closed form's to 1e-12).", ""]
     rows = [[r["kind"], r["n"], fmt_time(r["build"]), fmt_time(r["solve"]),
              r["iterations"], f"{r['J']:.6g}", fmt_time(r["closed"]), fmt_time(r["plan"]),
-             fmt_ratio(r["solve"] / r["closed"]), fmt_ratio(r["solve"] / r["plan"])]
+             fmt_ratio((r["build"] + r["solve"]) / r["closed"]),
+             fmt_ratio(r["solve"] / r["plan"])]
             for r in res["kinds"]]
     out.append(md_table(["limits", "n", "build", "solve (Ipopt, cold)", "iterations", "J",
-                         "minimize_jerk", "JerkPlanner.plan", "NLP / minimize_jerk",
-                         "NLP / plan"], rows))
+                         "minimize_jerk", "JerkPlanner.plan",
+                         "from scratch: NLP build+solve / minimize_jerk",
+                         "built once: NLP solve / plan"], rows))
     v101 = [r for r in res["kinds"] if r["kind"] == "velocity" and r["n"] == 101]
     none101 = [r for r in res["kinds"] if r["kind"] == "none" and r["n"] == 101]
     if v101 and none101:
         a, b = none101[0], v101[0]
         out += ["", f"**Goals at n = 101:** velocity-limited solve {fmt_time(b['solve'])} "
                 "(goal < 50 ms). On the same unconstrained problem the closed form is "
-                f"{fmt_ratio(a['solve'] / a['plan'])} faster than Ipopt when both are built "
-                f"once ({fmt_ratio(a['solve'] / a['closed'])} for `minimize_jerk` from "
-                "scratch, which pays the grid's set-up each call; goal: at least 100x)."]
+                f"{fmt_ratio((a['build'] + a['solve']) / a['closed'])} faster than the NLP "
+                "from scratch (`minimize_jerk` against building and solving the NLP) and "
+                f"{fmt_ratio(a['solve'] / a['plan'])} faster when both are built once "
+                "(`JerkPlanner.plan` against a solve of the built NLP); goal: at least 100x. "
+                "Set against the NLP's solve alone, `minimize_jerk`, which redoes the grid's "
+                f"work every call, is {fmt_ratio(a['solve'] / a['closed'])} faster."]
     out += ["", "### QP plugins on the velocity- and acceleration-limited problem (n = 101)",
             ""]
     rows = []

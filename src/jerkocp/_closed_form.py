@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg import solveh_banded
 
 from ._grid import as_array, as_joint_values, as_times
 from ._spline import ClampedCubicSpline, jerk_of_accelerations, rhs, stiffness_banded
@@ -582,8 +583,6 @@ def jerk_cost_of_nodes(times, positions, v_start=0.0, v_end=0.0):
     """``J(q)`` of eq. (12) for node positions (the objective of eqs. 25 and 29)."""
     t = np.asarray(times, dtype=float)
     h = np.diff(t)
-    from scipy.linalg import solveh_banded
-
     alpha = solveh_banded(stiffness_banded(h), rhs(h, np.asarray(positions, float),
                                                   v_start, v_end), check_finite=False)
     return jerk_of_accelerations(h, alpha)

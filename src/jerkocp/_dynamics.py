@@ -12,7 +12,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["inverse_dynamics"]
+__all__ = ["inverse_dynamics", "as_inverse_dynamics", "robot_joints", "inertia_diagonal"]
 
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
@@ -157,3 +157,51 @@ def _casadi_pinocchio(model, q, v, a):
     cmodel = cpin.Model(model)
     cdata = cmodel.createData()
     return cpin.rnea(cmodel, cdata, q, v, a)
+
+
+def as_inverse_dynamics(robot, m):
+    """A CasADi function ``(q, v, a) -> tau`` of ``m`` joints from ``robot``."""
+    if robot is None:
+        return None
+    if isinstance(robot, ca.Function):
+        fn = robot
+    elif hasattr(robot, "nv") and hasattr(robot, "joints"):  # a pinocchio.Model
+        fn = inverse_dynamics(robot)
+    elif callable(robot):
+        q, v, a = (ca.SX.sym(s, m) for s in "qva")
+        try:
+            fn = ca.Function("rnea", [q, v, a], [robot(q, v, a)])
+        except Exception as exc:  # noqa: BLE001 - user code; say which argument failed
+            raise TypeError(f"`robot` callable failed on CasADi symbols: {exc}") from exc
+    else:
+        raise TypeError("`robot` must be a pinocchio.Model, a casadi.Function "
+                        "(q, v, a) -> tau, or a callable on CasADi symbols.")
+    if fn.n_in() != 3 or fn.n_out() != 1:
+        raise ValueError("`robot` must map (q, v, a) to tau: 3 inputs and 1 output.")
+    sizes = [fn.size1_in(k) * fn.size2_in(k) for k in range(3)] + [fn.numel_out(0)]
+    if len(set(sizes)) != 1:
+        raise ValueError(f"`robot` inputs and output have sizes {sizes}; they must agree.")
+    if sizes[0] != m:
+        raise ValueError(f"`robot` has {sizes[0]} joints but the boundary data has {m}.")
+    return fn
+
+
+def robot_joints(robot):
+    if robot is None:
+        return None
+    if isinstance(robot, ca.Function):
+        return robot.numel_in(0)
+    if hasattr(robot, "nv") and hasattr(robot, "joints"):
+        return int(robot.nv)
+    return None
+
+
+def inertia_diagonal(rnea, q):
+    """Diagonal of the joint-space inertia ``M(q)`` from inverse dynamics alone:
+    ``M e_k = rnea(q, 0, e_k) - rnea(q, 0, 0)``."""
+    m = q.size
+    zero = np.zeros(m)
+    g = np.asarray(rnea(q, zero, zero)).ravel()
+    eye = np.eye(m)
+    cols = np.asarray(rnea.map(m)(np.tile(q[:, None], m), np.zeros((m, m)), eye))
+    return np.diag(cols) - g

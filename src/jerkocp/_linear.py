@@ -96,7 +96,7 @@ def quadratic_form(prob):
 
 def solve_linear(prob, options):
     from . import _verify
-    from ._problem import Solution
+    from ._solution import Solution
 
     if options:
         raise ValueError(f"method='linear' takes no solver options, got {sorted(options)}.")

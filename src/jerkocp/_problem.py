@@ -20,93 +20,16 @@ import numpy as np
 
 from . import _verify
 from ._closed_form import _as_via, minimize_jerk
+from ._dynamics import as_inverse_dynamics, inertia_diagonal, robot_joints
 from ._grid import as_array, as_joint_values, as_times
 from ._limits import Limits
+from ._solution import Solution
 from ._solvers import SolverSpec, quiet_fds, raise_for_status
 from ._spline import ClampedCubicSpline
 from ._transcription import SplineSymbols
 from .exceptions import InfeasibleError, SolverError
 
 __all__ = ["JerkProblem", "Solution"]
-
-
-class Solution:
-    """The result of :meth:`JerkProblem.solve`.
-
-    Attributes
-    ----------
-    trajectory : ClampedCubicSpline
-        The optimal spline (on the solved grid, in real time).
-    jerk_cost : float or ndarray (n_dof,)
-        The exact jerk integral of each joint (eq. 12), unweighted.
-    objective : float
-        The value of the objective: weighted jerk integrals, plus ``time_weight * T``
-        and any added cost terms.
-    success : bool
-        True: the solver converged and every limit holds on the analytic extrema and a
-        dense sampling (relative tolerance ``1e-6``). A solve that fails raises instead.
-    status : str
-        The solver's return status (e.g. Ipopt's ``Solve_Succeeded``).
-    iterations : int or None
-    solve_time : float
-        Wall time of the solver calls in seconds (all refinement rounds).
-    stats : dict
-        The solver's statistics of the last round.
-    duration : float
-    times : ndarray
-        The node times of the solution (scaled when the duration is free).
-    check : LimitCheck
-        Peaks of velocity, acceleration, jerk, position (and torque) against the limits.
-    refinements : int
-        Torque refinement rounds that were needed (0 when the first solve held).
-    method, solver : str
-    """
-
-    def __init__(self, **kw):
-        self._torque_fn = kw.pop("torque_fn", None)
-        for k, v in kw.items():
-            setattr(self, k, v)
-
-    def torque(self, t):
-        """Joint torques (N, n_dof) along the trajectory at times ``t`` (real time)."""
-        if self._torque_fn is None:
-            raise ValueError("this problem has no `robot`: torques are not defined.")
-        t = np.atleast_1d(as_array(t, "t"))
-        return _verify.torque_along(self._torque_fn, self.trajectory, t)
-
-    def __repr__(self):
-        return (f"Solution(success={self.success}, status={self.status!r}, "
-                f"jerk_cost={self.jerk_cost!r}, iterations={self.iterations}, "
-                f"solve_time={self.solve_time:.4g})")
-
-
-def _inverse_dynamics(robot, m):
-    """A CasADi function ``(q, v, a) -> tau`` of ``m`` joints from ``robot``."""
-    if robot is None:
-        return None
-    if isinstance(robot, ca.Function):
-        fn = robot
-    elif hasattr(robot, "nv") and hasattr(robot, "joints"):  # a pinocchio.Model
-        from ._dynamics import inverse_dynamics
-
-        fn = inverse_dynamics(robot)
-    elif callable(robot):
-        q, v, a = (ca.SX.sym(s, m) for s in "qva")
-        try:
-            fn = ca.Function("rnea", [q, v, a], [robot(q, v, a)])
-        except Exception as exc:  # noqa: BLE001 - user code; say which argument failed
-            raise TypeError(f"`robot` callable failed on CasADi symbols: {exc}") from exc
-    else:
-        raise TypeError("`robot` must be a pinocchio.Model, a casadi.Function "
-                        "(q, v, a) -> tau, or a callable on CasADi symbols.")
-    if fn.n_in() != 3 or fn.n_out() != 1:
-        raise ValueError("`robot` must map (q, v, a) to tau: 3 inputs and 1 output.")
-    sizes = [fn.size1_in(k) * fn.size2_in(k) for k in range(3)] + [fn.numel_out(0)]
-    if len(set(sizes)) != 1:
-        raise ValueError(f"`robot` inputs and output have sizes {sizes}; they must agree.")
-    if sizes[0] != m:
-        raise ValueError(f"`robot` has {sizes[0]} joints but the boundary data has {m}.")
-    return fn
 
 
 class JerkProblem:
@@ -166,7 +89,7 @@ class JerkProblem:
         if t.size < 3:
             raise ValueError("`times` must have at least three nodes for the NLP "
                              "(use `minimize_jerk` on two).")
-        robot_m = _robot_joints(robot)
+        robot_m = robot_joints(robot)
         jd = as_joint_values(robot_m, "`robot`", q_start=q_start, q_end=q_end,
                              v_start=v_start, v_end=v_end, a_start=a_start, a_end=a_end)
         m = jd.n_dof
@@ -189,7 +112,7 @@ class JerkProblem:
         if not isinstance(limits, Limits):
             raise TypeError("`limits` must be a jerkocp.Limits.")
         self.limits = limits.resolve(m)
-        self._rnea = _inverse_dynamics(robot, m)
+        self._rnea = as_inverse_dynamics(robot, m)
         if self.limits.max_torque is not None and self._rnea is None:
             raise ValueError("`limits.max_torque` needs a `robot` (inverse dynamics).")
         self.weights = self._weights(weights)
@@ -492,9 +415,6 @@ class JerkProblem:
                         f"(gravity load and the fixed end acceleration).")
 
     # ------------------------------------------------------------------ solving
-    def _is_qp(self, torque):
-        return torque is None and self.time_weight is None
-
     def _solver(self, spec, torque_instants):
         key = (spec.key, None if torque_instants is None else torque_instants.tobytes())
         hit = self._cache.get(key)
@@ -511,7 +431,8 @@ class JerkProblem:
         g, lbg, ubg = self._assemble(torque_instants)
         f = self._objective()
         S = self._sym
-        qp = self._is_qp(torque_instants) and ca.is_quadratic(f, S.x) and ca.is_linear(g, S.x)
+        qp = (torque_instants is None and self.time_weight is None
+              and ca.is_quadratic(f, S.x) and ca.is_linear(g, S.x))
         fn = spec.build({"x": S.x, "p": S.p, "f": f, "g": g}, qp)
         if len(self._cache) >= 8:  # refinement rounds and option sets: keep a few
             self._cache.pop(next(iter(self._cache)))
@@ -640,24 +561,3 @@ class JerkProblem:
         picks = dense[excess > _verify.RTOL]
         ref = self.times[0] + (picks - self.times[0]) / scale
         return np.clip(ref, self.times[0], self.times[-1])
-
-
-def _robot_joints(robot):
-    if robot is None:
-        return None
-    if isinstance(robot, ca.Function):
-        return robot.numel_in(0)
-    if hasattr(robot, "nv") and hasattr(robot, "joints"):
-        return int(robot.nv)
-    return None
-
-
-def inertia_diagonal(rnea, q):
-    """Diagonal of the joint-space inertia ``M(q)`` from inverse dynamics alone:
-    ``M e_k = rnea(q, 0, e_k) - rnea(q, 0, 0)``."""
-    m = q.size
-    zero = np.zeros(m)
-    g = np.asarray(rnea(q, zero, zero)).ravel()
-    eye = np.eye(m)
-    cols = np.asarray(rnea.map(m)(np.tile(q[:, None], m), np.zeros((m, m)), eye))
-    return np.diag(cols) - g

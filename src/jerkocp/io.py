@@ -18,6 +18,7 @@ Every error is a :class:`ProblemError` (a ``ValueError``) whose message names th
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import json
 import math
@@ -79,17 +80,9 @@ def write_atomic(path, text: str) -> None:
             f.write(text)
         os.replace(tmp, path)
     except BaseException:
-        with _suppress():
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-
-
-class _suppress:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return True
 
 
 def to_csv(traj, path, rate=100.0):
