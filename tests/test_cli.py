@@ -133,3 +133,19 @@ def test_plan_bad_arguments(tmp_path):
     assert r.returncode == 2 and "--out must end in .csv or .json" in r.stderr
     r = run("plan", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o.csv"))
     assert r.returncode == 2 and "cannot read" in r.stderr
+
+
+def test_plan_with_a_robot_urdf_next_to_the_problem(tmp_path):
+    import shutil
+
+    import jerkocp as jk
+
+    shutil.copy(jk.robots.urdf_path("appendix_a"), tmp_path / "arm.urdf")
+    prob = tmp_path / "p.yaml"
+    prob.write_text("duration: 2.0\nstep: 0.1\nq_start: [0, -0.3, 0.4, 0, 0.3, 0]\n"
+                    "q_end: [0.5, -0.5, 0.6, 0.4, 0.0, 0.5]\nrobot: arm.urdf\n"
+                    "limits: {max_torque: [6000, 14000, 2000, 400, 100, 40]}\n")
+    r = run("plan", str(prob), "--out", str(tmp_path / "o.json"))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "o.json").read_text())
+    assert doc["joint_names"][0] == "joint_1" and len(doc["positions"][0]) == 6

@@ -221,6 +221,16 @@ def test_extension_hooks_constraint_and_cost():
         prob.add_cost(prob.position([0.1, 0.2]))
     with pytest.raises(ValueError, match="added cost terms"):
         prob.solve(method="linear")
+    import casadi as ca
+
+    with pytest.raises(ValueError, match="not this problem's variables"):
+        prob.subject_to(ca.SX.sym("y") + prob.position(0.5), upper=1.0)
+    with pytest.raises(ValueError, match="`upper` of shape"):
+        prob.subject_to(prob.position([0.1, 0.2]), upper=[1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="`lower` must not exceed"):
+        prob.subject_to(prob.position(0.1), lower=1.0, upper=0.0)
+    with pytest.raises(TypeError, match="`expr`"):
+        prob.add_cost("cheap")
 
 
 @pytest.mark.parametrize(

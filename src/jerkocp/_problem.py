@@ -268,8 +268,17 @@ class JerkProblem:
         :meth:`position`); ``lower`` and ``upper`` broadcast to its shape.
         """
         expr = self._as_expr(expr)
-        lo = np.broadcast_to(np.asarray(lower, float), expr.shape)
-        up = np.broadcast_to(np.asarray(upper, float), expr.shape)
+        bounds = []
+        for name, b in (("lower", lower), ("upper", upper)):
+            arr = as_array(b, name)
+            try:
+                bounds.append(np.broadcast_to(arr, expr.shape))
+            except ValueError:
+                raise ValueError(f"`{name}` of shape {arr.shape} does not broadcast to the "
+                                 f"expression's shape {expr.shape}.") from None
+            if np.any(np.isnan(arr)):
+                raise ValueError(f"`{name}` must not be NaN.")
+        lo, up = bounds
         if np.any(lo > up):
             raise ValueError("`lower` must not exceed `upper`.")
         self._user_g.append((expr, lo, up))
@@ -285,12 +294,21 @@ class JerkProblem:
 
     def _as_expr(self, expr):
         kind = self._sym.kind
-        if isinstance(expr, (ca.SX, ca.MX)):
-            if not isinstance(expr, kind):
-                raise TypeError(f"`expr` must be a casadi.{kind.__name__} expression of this "
-                                "problem's variables.")
-            return expr
-        return kind(expr)
+        if not isinstance(expr, (ca.SX, ca.MX)):
+            try:
+                return kind(np.asarray(expr, dtype=float))
+            except (TypeError, ValueError, NotImplementedError):
+                raise TypeError("`expr` must be a CasADi expression of this problem's "
+                                "variables (from position(), velocity(), ...).") from None
+        if not isinstance(expr, kind):
+            raise TypeError(f"`expr` must be a casadi.{kind.__name__} expression of this "
+                            "problem's variables.")
+        known = {v.name() for v in ca.symvar(ca.vertcat(self._sym.x, self._sym.p))}
+        foreign = sorted({v.name() for v in ca.symvar(expr)} - known)
+        if foreign:
+            raise ValueError(f"`expr` uses CasADi symbols that are not this problem's "
+                             f"variables or parameters: {foreign[:5]}.")
+        return expr
 
     def set_boundary(self, q_start=None, q_end=None, v_start=None, v_end=None,
                      a_start=None, a_end=None, via_positions=None):
