@@ -11,8 +11,8 @@ from pathlib import Path
 
 ITEMS = [
     ("jerkocp", ["ClampedCubicSpline", "minimize_jerk", "minimize_jerk_dense", "JerkPlanner",
-                 "Limits", "JerkProblem", "Solution", "inverse_dynamics", "JerkOCPError",
-                 "InfeasibleError", "SolverError"]),
+                 "Limits", "JerkProblem", "TimeJerkProblem", "Solution", "inverse_dynamics",
+                 "JerkOCPError", "InfeasibleError", "SolverError"]),
     ("jerkocp.laws", ["trigonometric", "cubic", "quintic", "minimum_jerk"]),
     ("jerkocp.robots", ["appendix_a", "load", "urdf_path", "example_robot_data_dir"]),
     ("jerkocp.paper", ["table1", "format_table1", "methods", "nelder_mead", "fig2_data",
@@ -25,6 +25,7 @@ METHODS = {"JerkPlanner": ["plan", "nodes", "empty_nodes"],
            "JerkProblem": ["solve", "set_boundary", "position", "velocity", "acceleration",
                            "jerk", "torque", "jerk_integrals", "subject_to", "add_cost"],
            "Limits": ["resolve", "replace", "from_model"],
+           "TimeJerkProblem": ["solve"],
            "Solution": ["torque"]}
 
 

@@ -12,6 +12,7 @@ from ._dynamics import inverse_dynamics
 from ._limits import Limits
 from ._problem import JerkProblem, Solution
 from ._spline import ClampedCubicSpline
+from ._time_problem import TimeJerkProblem
 from .exceptions import InfeasibleError, JerkOCPError, SolverError
 
 __version__ = "0.1.0"
@@ -24,6 +25,7 @@ __all__ = [
     "Limits",
     "JerkProblem",
     "Solution",
+    "TimeJerkProblem",
     "inverse_dynamics",
     "robots",
     "io",
