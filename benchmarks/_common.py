@@ -27,19 +27,26 @@ def timeit(fn, repeat=7, number=None, budget=0.5, warmup=1):
         fn()
         one = max(time.perf_counter() - t0, 1e-7)
         number = max(1, int(budget / repeat / one))
-    samples = []
+    return statistics.median(_samples([fn], repeat, number)[0])
+
+
+def _samples(fns, repeat, number):
+    """Per-call times of each function in ``fns``, sampled in turn ``repeat`` times
+    (``number`` calls per sample), with the garbage collector off."""
+    out = [[] for _ in fns]
     gc_was = gc.isenabled()
     gc.disable()
     try:
         for _ in range(repeat):
-            t0 = time.perf_counter()
-            for _ in range(number):
-                fn()
-            samples.append((time.perf_counter() - t0) / number)
+            for fn, acc in zip(fns, out, strict=True):
+                t0 = time.perf_counter()
+                for _ in range(number):
+                    fn()
+                acc.append((time.perf_counter() - t0) / number)
     finally:
         if gc_was:
             gc.enable()
-    return statistics.median(samples)
+    return out
 
 
 def timeit_pair(fa, fb, repeat=15, budget=1.0):
@@ -52,20 +59,7 @@ def timeit_pair(fa, fb, repeat=15, budget=1.0):
     fa()
     fb()
     one = max(time.perf_counter() - t0, 1e-7)
-    number = max(1, int(budget / repeat / one))
-    ta, tb = [], []
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        for _ in range(repeat):
-            for f, acc in ((fa, ta), (fb, tb)):
-                t0 = time.perf_counter()
-                for _ in range(number):
-                    f()
-                acc.append((time.perf_counter() - t0) / number)
-    finally:
-        if gc_was:
-            gc.enable()
+    ta, tb = _samples([fa, fb], repeat, max(1, int(budget / repeat / one)))
     ratios = [a / b for a, b in zip(ta, tb, strict=True)]
     return statistics.median(ta), statistics.median(tb), statistics.median(ratios)
 

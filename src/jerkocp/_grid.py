@@ -10,7 +10,8 @@ import math
 
 import numpy as np
 
-__all__ = ["as_array", "as_times", "as_joint_values", "as_positions", "JointData"]
+__all__ = ["as_array", "as_times", "as_joint_values", "as_positions", "JointData",
+           "as_count", "as_positive", "as_margin"]
 
 
 def as_array(value, name: str) -> np.ndarray:
@@ -140,3 +141,26 @@ def as_positions(positions, n: int, name: str = "positions") -> np.ndarray:
         raise ValueError(f"`{name}` must have at least one joint column.")
     _require_finite(q, name)
     return q
+
+
+def as_count(value, name: str, minimum: int) -> int:
+    """An integer option (not a bool) of at least ``minimum``."""
+    if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < minimum:
+        raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value!r}.")
+    return int(value)
+
+
+def as_positive(value, name: str) -> float:
+    """A positive, finite scalar."""
+    arr = as_array(value, name)
+    if arr.ndim or not np.isfinite(arr) or arr <= 0:
+        raise ValueError(f"`{name}` must be a positive finite scalar.")
+    return float(arr)
+
+
+def as_margin(value, name: str) -> float:
+    """A relative back-off: a scalar in [0, 0.5)."""
+    arr = as_array(value, name)
+    if arr.ndim or not (0.0 <= arr < 0.5):
+        raise ValueError(f"`{name}` must be a scalar in [0, 0.5).")
+    return float(arr)

@@ -21,13 +21,13 @@ import numpy as np
 from . import _verify
 from ._closed_form import _as_via, minimize_jerk
 from ._dynamics import as_inverse_dynamics, inertia_diagonal, robot_joints
-from ._grid import as_array, as_joint_values, as_times
+from ._grid import as_array, as_count, as_joint_values, as_margin, as_positive, as_times
 from ._limits import Limits
 from ._solution import Solution
 from ._solvers import SolverSpec, quiet_fds, raise_for_status
 from ._spline import ClampedCubicSpline
 from ._transcription import SplineSymbols
-from .exceptions import InfeasibleError, SolverError
+from .exceptions import InfeasibleError
 
 __all__ = ["JerkProblem", "Solution"]
 
@@ -117,23 +117,12 @@ class JerkProblem:
             raise ValueError("`limits.max_torque` needs a `robot` (inverse dynamics).")
         self.weights = self._weights(weights)
         if time_weight is not None:
-            tw = as_array(time_weight, "time_weight")
-            if tw.ndim or not np.isfinite(tw) or tw <= 0:
-                raise ValueError("`time_weight` must be a positive finite scalar.")
-            time_weight = float(tw)
+            time_weight = as_positive(time_weight, "time_weight")
         self.time_weight = time_weight
-        for name, val, lo in (("torque_samples", torque_samples, 0),
-                              ("check_density", check_density, 20),
-                              ("max_refinements", max_refinements, 0)):
-            if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < lo:
-                raise ValueError(f"`{name}` must be an integer >= {lo}, got {val!r}.")
-        self.torque_samples = int(torque_samples)
-        self.check_density = int(check_density)
-        self.max_refinements = int(max_refinements)
-        tm = as_array(torque_margin, "torque_margin")
-        if tm.ndim or not (0.0 <= tm < 0.5):
-            raise ValueError("`torque_margin` must be a scalar in [0, 0.5).")
-        self.torque_margin = float(tm)
+        self.torque_samples = as_count(torque_samples, "torque_samples", 0)
+        self.check_density = as_count(check_density, "check_density", 20)
+        self.max_refinements = as_count(max_refinements, "max_refinements", 0)
+        self.torque_margin = as_margin(torque_margin, "torque_margin")
         # SX throughout; torque samples get compiled kernels instead (see _torque.py)
         self._sym = SplineSymbols(t, m, len(via_times), free_time=time_weight is not None)
         self._user_g = []
@@ -531,16 +520,16 @@ class JerkProblem:
             if not bad:
                 break
             if bad == ["torque"] and rounds < self.max_refinements:
-                extra = self._violating_instants(traj, torque_fn, scale)
+                over = _verify.torque_excess_instants(along, traj.x, self.check_density,
+                                                      self.limits.max_torque)
+                # back to the reference grid, where the samples live
+                ref = self.times[0] + (over - self.times[0]) / scale
+                extra = np.clip(ref, self.times[0], self.times[-1])
                 instants = np.unique(np.r_[instants, extra])
                 x0 = x
                 rounds += 1
                 continue
-            raise SolverError(
-                "the solution violates " + ", ".join(
-                    f"{k} (peak/limit = {check.ratios[k]:.8g})" for k in bad)
-                + (f" after {rounds} refinement rounds" if rounds else ""),
-                status=status, stats=stats)
+            raise _verify.violation_error(check, bad, rounds, status, stats)
         jc = traj.jerk_cost
         return Solution(
             trajectory=traj, jerk_cost=jc, objective=float(res["f"]), success=True,
@@ -568,14 +557,3 @@ class JerkProblem:
             return fn.map(q.shape[1])(q, v, a)
 
         return tau
-
-    def _violating_instants(self, traj, torque_fn, scale):
-        """The dense-check instants where the torque exceeds its limit (reference grid):
-        the next round enforces the limit exactly where it was checked."""
-        x = traj.x
-        dense = _verify.dense_instants(x, self.check_density)
-        tau = _verify.torque_along(torque_fn, traj, dense)
-        excess = np.max(np.abs(tau) / self.limits.max_torque - 1.0, axis=1)
-        picks = dense[excess > _verify.RTOL]
-        ref = self.times[0] + (picks - self.times[0]) / scale
-        return np.clip(ref, self.times[0], self.times[-1])

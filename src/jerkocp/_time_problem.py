@@ -19,12 +19,12 @@ import numpy as np
 
 from . import _verify
 from ._dynamics import as_inverse_dynamics, robot_joints
-from ._grid import as_array, as_joint_values
+from ._grid import as_array, as_count, as_joint_values, as_margin, as_positive
 from ._limits import Limits
 from ._solution import Solution
 from ._solvers import SolverSpec, quiet_fds, raise_for_status
 from ._spline import ClampedCubicSpline
-from .exceptions import InfeasibleError, SolverError
+from .exceptions import InfeasibleError
 
 __all__ = ["TimeJerkProblem"]
 
@@ -87,12 +87,8 @@ class TimeJerkProblem:
         self.waypoints = q2
         self.n_dof = m
         self._v = jd.values
-        for name, val in (("time_weight", time_weight), ("jerk_weight", jerk_weight)):
-            arr = as_array(val, name)
-            if arr.ndim or not np.isfinite(arr) or arr <= 0:
-                raise ValueError(f"`{name}` must be a positive finite scalar.")
-        self.time_weight = float(time_weight)
-        self.jerk_weight = float(jerk_weight)
+        self.time_weight = as_positive(time_weight, "time_weight")
+        self.jerk_weight = as_positive(jerk_weight, "jerk_weight")
         if limits is None:
             limits = Limits()
         if not isinstance(limits, Limits):
@@ -101,18 +97,10 @@ class TimeJerkProblem:
         self._rnea = as_inverse_dynamics(robot, m)
         if self.limits.max_torque is not None and self._rnea is None:
             raise ValueError("`limits.max_torque` needs a `robot` (inverse dynamics).")
-        for name, val, lo in (("torque_samples", torque_samples, 0),
-                              ("hull_splits", hull_splits, 1),
-                              ("max_refinements", max_refinements, 0)):
-            if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < lo:
-                raise ValueError(f"`{name}` must be an integer >= {lo}, got {val!r}.")
-        self.torque_samples = int(torque_samples)
-        self.hull_splits = int(hull_splits)
-        self.max_refinements = int(max_refinements)
-        tm = as_array(torque_margin, "torque_margin")
-        if tm.ndim or not (0.0 <= tm < 0.5):
-            raise ValueError("`torque_margin` must be a scalar in [0, 0.5).")
-        self.torque_margin = float(tm)
+        self.torque_samples = as_count(torque_samples, "torque_samples", 0)
+        self.hull_splits = as_count(hull_splits, "hull_splits", 1)
+        self.max_refinements = as_count(max_refinements, "max_refinements", 0)
+        self.torque_margin = as_margin(torque_margin, "torque_margin")
         self._t0, self._h0 = self._initial(initial_times, n)
         self._solver_cache = {}
 
@@ -288,9 +276,7 @@ class TimeJerkProblem:
             if not bad:
                 break
             if bad == ["torque"] and rounds < self.max_refinements:
-                dense = _verify.dense_instants(times, density)
-                tau = along(dense)
-                over = dense[np.max(np.abs(tau) / lim.max_torque - 1.0, axis=1) > _verify.RTOL]
+                over = _verify.torque_excess_instants(along, times, density, lim.max_torque)
                 idx = np.clip(np.searchsorted(times, over, side="right") - 1, 0, n - 2)
                 frac = (over - times[idx]) / np.diff(times)[idx]
                 samples = sorted(set(samples) | set(zip(idx.tolist(), frac.tolist(),
@@ -298,10 +284,7 @@ class TimeJerkProblem:
                 x0 = x
                 rounds += 1
                 continue
-            raise SolverError("the solution violates " + ", ".join(
-                f"{k} (peak/limit = {check.ratios[k]:.8g})" for k in bad)
-                + (f" after {rounds} refinement rounds" if rounds else ""),
-                status=status, stats=stats)
+            raise _verify.violation_error(check, bad, rounds, status, stats)
         return Solution(trajectory=traj, jerk_cost=traj.jerk_cost, objective=float(res["f"]),
                         success=True, status=status, iterations=stats.get("iter_count"),
                         solve_time=elapsed, stats=stats, duration=traj.duration, times=times,

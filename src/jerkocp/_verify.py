@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RTOL", "dense_instants", "peaks", "torque_along", "LimitCheck"]
+__all__ = ["RTOL", "dense_instants", "peaks", "torque_along", "LimitCheck",
+           "torque_excess_instants", "violation_error"]
 
 #: relative tolerance of every limit check
 RTOL = 1e-6
@@ -139,3 +140,23 @@ def torque_along(rnea_numeric, traj, instants):
     if traj.c.ndim == 2:
         q, v, a = q.reshape(1, -1), v.reshape(1, -1), a.reshape(1, -1)
     return np.asarray(rnea_numeric(q, v, a)).T
+
+
+def torque_excess_instants(along, x, per_interval, max_torque):
+    """The dense-check instants (real time) where ``|tau|`` exceeds ``max_torque`` by more
+    than ``RTOL``; ``along(instants) -> tau (N, m)``. Refinement rounds enforce the limit
+    exactly there."""
+    dense = dense_instants(x, per_interval)
+    excess = np.max(np.abs(along(dense)) / max_torque - 1.0, axis=1)
+    return dense[excess > RTOL]
+
+
+def violation_error(check, bad, rounds, status, stats):
+    """The ``SolverError`` for a result that exceeds the limits named in ``bad``."""
+    from .exceptions import SolverError
+
+    return SolverError(
+        "the solution violates " + ", ".join(
+            f"{k} (peak/limit = {check.ratios[k]:.8g})" for k in bad)
+        + (f" after {rounds} refinement rounds" if rounds else ""),
+        status=status, stats=stats)
