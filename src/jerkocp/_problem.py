@@ -32,6 +32,20 @@ from .exceptions import InfeasibleError
 __all__ = ["JerkProblem", "Solution"]
 
 
+def limits_and_dynamics(limits, robot, m):
+    """``(limits resolved to m joints, inverse dynamics or None)``, checked together:
+    torque limits need a robot."""
+    if limits is None:
+        limits = Limits()
+    if not isinstance(limits, Limits):
+        raise TypeError("`limits` must be a jerkocp.Limits.")
+    limits = limits.resolve(m)
+    rnea = as_inverse_dynamics(robot, m)
+    if limits.max_torque is not None and rnea is None:
+        raise ValueError("`limits.max_torque` needs a `robot` (inverse dynamics).")
+    return limits, rnea
+
+
 class JerkProblem:
     """Jerk-optimal planning on a time grid with limits, as a CasADi NLP (or QP).
 
@@ -107,14 +121,7 @@ class JerkProblem:
         self._bound = jd.values
         self._via_times = via_times
         self._via_q = via_q
-        if limits is None:
-            limits = Limits()
-        if not isinstance(limits, Limits):
-            raise TypeError("`limits` must be a jerkocp.Limits.")
-        self.limits = limits.resolve(m)
-        self._rnea = as_inverse_dynamics(robot, m)
-        if self.limits.max_torque is not None and self._rnea is None:
-            raise ValueError("`limits.max_torque` needs a `robot` (inverse dynamics).")
+        self.limits, self._rnea = limits_and_dynamics(limits, robot, m)
         self.weights = self._weights(weights)
         if time_weight is not None:
             time_weight = as_positive(time_weight, "time_weight")

@@ -18,9 +18,9 @@ import casadi as ca
 import numpy as np
 
 from . import _verify
-from ._dynamics import as_inverse_dynamics, robot_joints
+from ._dynamics import robot_joints
 from ._grid import as_array, as_count, as_joint_values, as_margin, as_positive
-from ._limits import Limits
+from ._problem import limits_and_dynamics
 from ._solution import Solution
 from ._solvers import SolverSpec, quiet_fds, raise_for_status
 from ._spline import ClampedCubicSpline
@@ -89,14 +89,7 @@ class TimeJerkProblem:
         self._v = jd.values
         self.time_weight = as_positive(time_weight, "time_weight")
         self.jerk_weight = as_positive(jerk_weight, "jerk_weight")
-        if limits is None:
-            limits = Limits()
-        if not isinstance(limits, Limits):
-            raise TypeError("`limits` must be a jerkocp.Limits.")
-        self.limits = limits.resolve(m)
-        self._rnea = as_inverse_dynamics(robot, m)
-        if self.limits.max_torque is not None and self._rnea is None:
-            raise ValueError("`limits.max_torque` needs a `robot` (inverse dynamics).")
+        self.limits, self._rnea = limits_and_dynamics(limits, robot, m)
         self.torque_samples = as_count(torque_samples, "torque_samples", 0)
         self.hull_splits = as_count(hull_splits, "hull_splits", 1)
         self.max_refinements = as_count(max_refinements, "max_refinements", 0)
