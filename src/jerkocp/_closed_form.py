@@ -13,10 +13,12 @@ densely; it is kept as :func:`minimize_jerk_dense` for cross-checks and benchmar
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 from scipy.linalg import solveh_banded
 
+from . import _streaming
 from ._grid import as_array, as_joint_values, as_times
 from ._spline import ClampedCubicSpline, jerk_of_accelerations, rhs, stiffness_banded
 
@@ -360,6 +362,8 @@ class JerkPlanner:
         # nodes(): one GEMM from (batch*n_dof, 4) to positions and accelerations
         self._nodes_mat_t = np.ascontiguousarray(
             np.concatenate([self._pos, self._acc], axis=0).T)  # (4, 2n)
+        self._nodes_offset = None if self._offset is None else np.ascontiguousarray(
+            np.concatenate([self._offset[0], self._offset[2]], axis=0).T)  # (n_dof, 2n)
 
     @staticmethod
     def _node_matrices(t, proj, a1n, u_n, q1, v1):
@@ -457,13 +461,24 @@ class JerkPlanner:
             A buffer from :meth:`empty_nodes` for the batch's shape, reused from call
             to call: large batches then skip the allocation (and its page faults),
             which otherwise costs as much as the computation. The results are views
-            of it and are overwritten by the next call that passes it.
+            of it and are overwritten by the next call that passes it. Without it
+            the results are new, except that the planner reuses its own previous
+            output of 8 to 256 MiB once the caller holds no view of it any more.
 
         Returns
         -------
         positions, accelerations : ndarray, shape (..., n, n_dof)
             Node values of each optimal spline (scalar inputs give shape (n,)). They
-            are views of one array laid out (..., n_dof, 2n), written by one GEMM.
+            are views of one array laid out (..., n_dof, 2n), written in one pass.
+
+        Notes
+        -----
+        Outputs of 8 MiB and more (about 5,000 six-joint trajectories on 101 nodes)
+        are written by a small C kernel, compiled on first use with the system
+        compiler and cached like the torque kernels, with streaming stores that
+        bypass the caches, on all cores: about 3-5x numpy's GEMM there, which is
+        limited by reading every output line before writing it. Without a compiler
+        the GEMM is used; the results agree to rounding (1e-15 relative).
         """
         arrays, shape = self._inputs(q_start, q_end, v_start, v_end)
         n = self.times.size
@@ -476,24 +491,48 @@ class JerkPlanner:
         for k, arr in enumerate(arrays):
             x[..., k] = arr
         if out is None:
-            out = np.empty(shape + (2 * n,))
+            out = self._output(shape + (2 * n,))
         elif (type(out) is not np.ndarray or out.shape != shape + (2 * n,)
               or out.dtype != np.float64 or not out.flags.c_contiguous):
             raise ValueError(
                 f"`out` must be a C-contiguous float64 array of shape {shape + (2 * n,)} "
                 "(see `empty_nodes`)."
             )
-        np.matmul(x.reshape(-1, 4), self._nodes_mat_t, out=out.reshape(-1, 2 * n))
+        x2, out2 = x.reshape(-1, 4), out.reshape(-1, 2 * n)
+        off = self._nodes_offset
+        if not _streaming.affine_rows(x2, self._nodes_mat_t, off, out2):
+            np.matmul(x2, self._nodes_mat_t, out=out2)
+            if off is not None:
+                out2.reshape(-1, off.shape[0], 2 * n)[...] += off
         pos, acc = out[..., :n], out[..., n:]
         if shape:
             pos, acc = pos.swapaxes(-1, -2), acc.swapaxes(-1, -2)
-        if self._offset is not None:
-            op, oa = self._offset[0], self._offset[2]  # (n, m)
-            if not shape:
-                op, oa = op[:, 0], oa[:, 0]
-            pos += op
-            acc += oa
         return pos, acc
+
+    def _output(self, full):
+        """A new output array, or the previous call's once its caller holds no part of it.
+
+        Fresh memory of a large batch costs a page fault per 4 KiB, as much as the
+        computation; so the planner keeps its last output of ``_streaming.STREAM_BYTES``
+        to ``KEEP_BYTES`` and reuses it when no view of it is alive any more (its
+        reference count says so): a loop that consumes each batch before asking for
+        the next then runs as fast as with ``out=``, and nothing a caller still holds
+        is ever overwritten.
+        """
+        nbytes = 8 * math.prod(full)
+        if not _streaming.STREAM_BYTES <= nbytes <= _streaming.KEEP_BYTES:
+            return np.empty(full)
+        spare = self.__dict__.pop("_spare", None)  # atomic: no two calls share it
+        # references: `spare` here and getrefcount's argument; any view adds its own
+        if spare is None or spare.shape != full or sys.getrefcount(spare) > 2:
+            spare = np.empty(full)
+        self._spare = spare
+        return spare
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("_spare", None)  # a scratch buffer, not part of the planner
+        return state
 
     def empty_nodes(self, shape):
         """A reusable output buffer for :meth:`nodes` on boundary data of ``shape``

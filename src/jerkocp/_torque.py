@@ -14,34 +14,17 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shutil
-import subprocess
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from ._compile import cache_dir, compile_shared, compiler
+
 __all__ = ["kernels", "build_torque_nlp"]
 
 _KERNELS: dict = {}
-
-
-def _cache_dir() -> Path:
-    if os.environ.get("JERKOCP_CACHE"):
-        path = Path(os.environ["JERKOCP_CACHE"])
-    else:
-        base = os.environ.get("XDG_CACHE_HOME")
-        path = (Path(base) if base else Path.home() / ".cache") / "jerkocp"
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".write-test"
-        probe.touch()
-        probe.unlink()
-    except OSError:
-        path = Path(tempfile.gettempdir()) / "jerkocp-cache"
-        path.mkdir(parents=True, exist_ok=True)
-    return path
 
 
 def kernels(rnea):
@@ -57,8 +40,7 @@ def kernels(rnea):
     digest = hashlib.sha256(key.encode() if isinstance(key, str) else key).hexdigest()[:16]
     if digest in _KERNELS:
         return _KERNELS[digest]
-    compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
-    if compiler is None:
+    if compiler() is None:
         _KERNELS[digest] = None
         return None
     funcs = [
@@ -66,8 +48,7 @@ def kernels(rnea):
         ca.Function("jk_jac", [z], [ca.densify(ca.jacobian(tau, z))]),
         ca.Function("jk_hes", [z, lam], [ca.densify(ca.hessian(ca.dot(lam, tau), z)[0])]),
     ]
-    folder = _cache_dir()
-    lib = folder / f"rnea_{digest}_v2.so"
+    lib = cache_dir() / f"rnea_{digest}_v2.so"
     if not lib.exists():
         with tempfile.TemporaryDirectory() as tmp:
             cg = ca.CodeGenerator("kernels.c")
@@ -75,15 +56,9 @@ def kernels(rnea):
                 cg.add(f)
             cg.add(funcs[0].jacobian())  # "jac_jk_tau": CasADi's own derivative lookups
             cg.generate(tmp + os.sep)
-            src = Path(tmp) / "kernels.c"
-            out = Path(tmp) / lib.name
-            try:
-                subprocess.run([compiler, "-O1", "-shared", "-fPIC", "-o", str(out), str(src)],
-                               check=True, capture_output=True, timeout=300)
-            except (OSError, subprocess.SubprocessError):
+            if not compile_shared(Path(tmp) / "kernels.c", lib):
                 _KERNELS[digest] = None
                 return None
-            os.replace(out, lib)  # atomic: concurrent builds never see half a library
     try:
         ext = tuple(ca.external(f.name(), str(lib)) for f in funcs)
     except RuntimeError:

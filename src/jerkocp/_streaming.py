@@ -1,0 +1,120 @@
+"""The compiled streaming kernel behind large batches of ``JerkPlanner.nodes``.
+
+``JerkPlanner.nodes`` is one affine map per trajectory and joint, ``out = x M + o``,
+whose result (16 n bytes per joint) dwarfs its input (32 bytes). For a large batch the
+cost is writing memory: with ordinary stores every cache line is first read, then
+written back (read-for-ownership), which is what limits numpy's GEMM to about 40 %
+of the machine's write bandwidth there. ``_nodes_kernel.c`` writes whole lines with
+streaming stores instead and is split across the cores: about 3-5x the GEMM's rate on
+a batch of 10^4 six-joint trajectories on 101 nodes (docs/benchmarks.md).
+
+It is compiled on first use (well under a second) and cached like the torque
+kernels; without a C compiler :func:`affine_rows` returns ``False`` and the caller
+uses numpy, with identical results up to rounding.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import hashlib
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from ._compile import cache_dir, compile_shared
+
+__all__ = ["affine_rows", "disabled", "STREAM_BYTES", "SPLIT_BYTES", "KEEP_BYTES"]
+
+#: outputs at least this large go through the kernel (smaller ones stay in the caches,
+#: where numpy's GEMM is as fast and the caller reads them back soonest)
+STREAM_BYTES = 8 << 20
+#: ... and at least this large are split across the cores
+SPLIT_BYTES = 24 << 20
+#: ``JerkPlanner.nodes`` recycles its own outputs up to this size (see ``_output``)
+KEEP_BYTES = 256 << 20
+
+_SOURCE = Path(__file__).with_name("_nodes_kernel.c")
+_LOCK = threading.Lock()
+_STATE: dict = {}
+
+
+def _library():
+    """The loaded kernel, or ``None`` when it cannot be compiled or loaded."""
+    if "lib" in _STATE:
+        return _STATE["lib"]
+    with _LOCK:
+        if "lib" in _STATE:
+            return _STATE["lib"]
+        func = None
+        try:
+            digest = hashlib.sha256(_SOURCE.read_bytes()).hexdigest()[:16]
+            lib = cache_dir() / f"nodes_{digest}.so"
+            if compile_shared(_SOURCE, lib, flags=("-O2",)):
+                _STATE["path"] = lib
+                func = ctypes.CDLL(str(lib)).jk_affine_rows
+                ptr, i64 = ctypes.c_void_p, ctypes.c_int64
+                func.argtypes = [ptr, ptr, i64, ptr, i64, ptr, i64, i64]
+                func.restype = ctypes.c_int
+        except OSError:
+            func = None
+        _STATE["lib"] = func
+        return func
+
+
+@contextlib.contextmanager
+def disabled():
+    """Within this block :func:`affine_rows` declines and callers use numpy (for tests
+    and for benchmarks that time both routes in one run)."""
+    before = _STATE.get("off", False)
+    _STATE["off"] = True
+    try:
+        yield
+    finally:
+        _STATE["off"] = before
+
+
+def _workers() -> int:
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, 4))
+
+
+def _pool() -> ThreadPoolExecutor:
+    with _LOCK:
+        if "pool" not in _STATE:
+            _STATE["pool"] = ThreadPoolExecutor(max(1, _workers() - 1),
+                                                thread_name_prefix="jerkocp-nodes")
+        return _STATE["pool"]
+
+
+def affine_rows(x, mat, offset, out) -> bool:
+    """Write ``out = x @ mat (+ offset[r % m] on row r)`` with the streaming kernel.
+
+    ``x`` (R, 4), ``mat`` (4, C), ``offset`` (m, C) or ``None`` and ``out`` (R, C) are
+    C-contiguous float64. Returns ``False``, touching nothing, when ``out`` is below
+    :data:`STREAM_BYTES` or the kernel is unavailable.
+    """
+    if out.nbytes < STREAM_BYTES or _STATE.get("off"):
+        return False
+    func = _library()
+    if func is None:
+        return False
+    rows, cols = out.shape
+    args = (x.ctypes.data, mat.ctypes.data, cols,
+            None if offset is None else offset.ctypes.data,
+            1 if offset is None else offset.shape[0], out.ctypes.data)
+    parts = _workers() if out.nbytes >= SPLIT_BYTES else 1
+    cuts = np.linspace(0, rows, parts + 1).astype(np.int64)
+    # ctypes releases the GIL: the helpers and this thread write disjoint rows at once
+    jobs = [_pool().submit(func, *args, int(a), int(b))
+            for a, b in zip(cuts[:-2], cuts[1:-1], strict=True)] if parts > 1 else []
+    func(*args, int(cuts[-2]), int(cuts[-1]))
+    for job in jobs:
+        job.result()
+    return True

@@ -1,0 +1,130 @@
+"""The streaming kernel behind large batches of JerkPlanner.nodes: equal to numpy's GEMM
+on every path (AVX2 and portable loop, split across threads, misaligned buffers, fixed
+end accelerations), never used where it would be wrong, and the output recycling never
+overwrites what a caller still holds."""
+
+import ctypes
+import pickle
+
+import numpy as np
+import pytest
+
+from jerkocp import JerkPlanner, _streaming
+from jerkocp._compile import compiler
+
+needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler")
+
+
+def reference(x, mat, offset):
+    out = x @ mat
+    if offset is not None:
+        out += offset[np.arange(x.shape[0]) % offset.shape[0]]  # row r is joint r % m
+    return out
+
+
+def case(rng, rows, cols, m=None):
+    x = rng.normal(size=(rows, 4))
+    mat = rng.normal(size=(4, cols))
+    offset = None if m is None else rng.normal(size=(m, cols))
+    return x, mat, offset
+
+
+@pytest.fixture
+def small_threshold(monkeypatch):
+    """Send small outputs through the kernel so that the tests stay quick."""
+    monkeypatch.setattr(_streaming, "STREAM_BYTES", 0)
+
+
+@needs_cc
+@pytest.mark.parametrize("cols", [1, 7, 8, 9, 202, 203])
+@pytest.mark.parametrize("m", [None, 6])
+def test_kernel_equals_the_gemm(rng, small_threshold, cols, m):
+    x, mat, off = case(rng, 36, cols, m)
+    out = np.full((36, cols), np.nan)
+    assert _streaming.affine_rows(x, mat, off, out)
+    np.testing.assert_allclose(out, reference(x, mat, off), rtol=1e-14, atol=1e-14)
+
+
+@needs_cc
+@pytest.mark.parametrize("shift", [1, 3, 5])
+def test_kernel_on_a_buffer_not_aligned_to_cache_lines(rng, small_threshold, shift):
+    x, mat, off = case(rng, 30, 202, 3)
+    base = np.full(30 * 202 + 8, np.nan)
+    out = base[shift:shift + 30 * 202].reshape(30, 202)  # 8 * shift bytes past a line
+    assert _streaming.affine_rows(x, mat, off, out)
+    np.testing.assert_allclose(out, reference(x, mat, off), rtol=1e-14, atol=1e-14)
+    assert np.isnan(base[:shift]).all() and np.isnan(base[shift + 30 * 202:]).all()
+    aligned = np.empty((30, 202))
+    _streaming.affine_rows(x, mat, off, aligned)
+    np.testing.assert_array_equal(out, aligned)  # the same bits wherever the rows lie
+
+
+@needs_cc
+def test_kernel_split_across_threads(rng, small_threshold, monkeypatch):
+    monkeypatch.setattr(_streaming, "SPLIT_BYTES", 0)
+    monkeypatch.setattr(_streaming, "_workers", lambda: 3)  # cuts fall mid-row and mid-line
+    x, mat, off = case(rng, 97, 202, 5)
+    out = np.full((97, 202), np.nan)
+    assert _streaming.affine_rows(x, mat, off, out)
+    np.testing.assert_allclose(out, reference(x, mat, off), rtol=1e-14, atol=1e-14)
+
+
+@needs_cc
+def test_portable_loop_equals_the_gemm(rng):
+    assert _streaming._library() is not None
+    lib = ctypes.CDLL(str(_streaming._STATE["path"]))
+    x, mat, off = case(rng, 12, 202, 6)
+    out = np.full((12, 202), np.nan)
+    lib.jk_rows_portable(*(ctypes.c_void_p(a.ctypes.data) for a in (x, mat)),
+                         ctypes.c_int64(202), ctypes.c_void_p(off.ctypes.data),
+                         ctypes.c_int64(6), ctypes.c_void_p(out.ctypes.data),
+                         ctypes.c_int64(0), ctypes.c_int64(12))
+    np.testing.assert_allclose(out, reference(x, mat, off), rtol=1e-14, atol=1e-14)
+
+
+def test_small_outputs_and_disabled_kernel_decline(rng):
+    x, mat, off = case(rng, 6, 202)
+    out = np.full((6, 202), np.nan)
+    assert not _streaming.affine_rows(x, mat, off, out)  # 9.7 kB: below STREAM_BYTES
+    with _streaming.disabled():
+        big = np.empty((_streaming.STREAM_BYTES // (8 * 202) + 1, 202))
+        assert not _streaming.affine_rows(np.zeros((big.shape[0], 4)), mat, None, big)
+    assert np.isnan(out).all()
+
+
+@pytest.mark.parametrize("acc", [{}, {"a_start": [0.5, -1.0, 0.0], "a_end": [1.0, 0.0, 2.0]}])
+def test_planner_nodes_same_with_and_without_the_kernel(rng, small_threshold, acc):
+    p = JerkPlanner(np.cumsum(rng.uniform(0.05, 0.2, 31)), **acc)
+    q0, q1, v1 = (rng.normal(size=(5, 4, 3)) for _ in range(3))
+    fast = p.nodes(q0, q1, 0.0, v1)
+    with _streaming.disabled():
+        slow = p.nodes(q0, q1, 0.0, v1)
+    for f, s in zip(fast, slow, strict=True):
+        np.testing.assert_allclose(f, s, rtol=1e-13, atol=1e-13)
+    # and both are the optimum of minimize_jerk for one member of the batch
+    from jerkocp import minimize_jerk
+    ref = minimize_jerk(p.times, q0[2, 1], q1[2, 1], 0.0, v1[2, 1], **acc)
+    np.testing.assert_allclose(fast[0][2, 1], ref(p.times), atol=1e-12)
+    np.testing.assert_allclose(fast[1][2, 1], ref.accelerations, atol=1e-10)
+
+
+def test_recycled_output_never_overwrites_what_the_caller_holds(rng, small_threshold):
+    p = JerkPlanner(np.linspace(0.0, 1.0, 21))
+    q0, q1 = rng.normal(size=(2, 8, 6))
+    held_q, held_a = p.nodes(q0, q1)
+    keep = held_q.copy()
+    q, a = p.nodes(q1, q0)  # the first result is alive: new memory
+    assert not np.shares_memory(q, held_q)
+    np.testing.assert_array_equal(held_q, keep)
+    del held_q, held_a
+    address = q.base.ctypes.data if q.base is not None else q.ctypes.data
+    del q, a
+    q, _ = p.nodes(q0, q1)  # nothing of the last output is held: it is reused
+    assert (q.base if q.base is not None else q).ctypes.data == address
+    np.testing.assert_array_equal(q, keep)
+    q2, _ = p.nodes(q0[:4], q1[:4])  # another shape: new memory, the held one intact
+    assert not np.shares_memory(q, q2)
+    np.testing.assert_array_equal(q, keep)
+    clone = pickle.loads(pickle.dumps(p))  # the scratch buffer is not pickled
+    assert "_spare" not in clone.__dict__
+    np.testing.assert_array_equal(clone.nodes(q0, q1)[0], keep)
