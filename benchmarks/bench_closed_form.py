@@ -16,6 +16,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 import jerkocp as jk
+from jerkocp import _streaming
 from jerkocp.paper import CASE, nelder_mead
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
@@ -144,6 +145,13 @@ def per_call(quick=False):
     return rec
 
 
+def _touch_new(shape):
+    """New memory of ``shape`` with one write per 4 KiB page: what any new array costs."""
+    a = np.empty(shape)
+    a.reshape(-1)[::512] = 0.0
+    return a
+
+
 def throughput(quick=False):
     batch = 1000 if quick else 10**4
     out = []
@@ -153,12 +161,26 @@ def throughput(quick=False):
         q0 = rng.normal(size=(batch, 6))
         q1 = rng.normal(size=(batch, 6))
         buf = p.empty_nodes((batch, 6))
-        fresh = timeit(lambda p=p, q0=q0, q1=q1: p.nodes(q0, q1), budget=1.0)
+
+        def gemm(p=p, q0=q0, q1=q1, buf=buf):
+            with _streaming.disabled():  # the route without a C compiler
+                p.nodes(q0, q1, out=buf)
+
+        # not interleaved: a GEMM leaves the buffer's lines dirty in the cache, which
+        # slows the streaming stores of the next call (no caller alternates the two)
         reuse = timeit(lambda p=p, q0=q0, q1=q1, buf=buf: p.nodes(q0, q1, out=buf),
-                       budget=1.0)
-        fill = timeit(lambda buf=buf: buf.fill(1.0), budget=0.5)  # write bandwidth bound
-        out.append({"n": n, "batch": batch, "fresh": batch / fresh, "reuse": batch / reuse,
-                    "bound": batch / fill, "bytes": buf.nbytes})
+                       budget=1.0, warmup=2)
+        gemm_t = timeit(gemm, budget=1.0, warmup=2)
+        dropped = timeit(lambda p=p, q0=q0, q1=q1: p.nodes(q0, q1), budget=1.0)
+        held = [None]  # each result kept until the next call has returned: new memory
+        kept = timeit(lambda p=p, q0=q0, q1=q1, held=held: held.__setitem__(0, p.nodes(q0, q1)),
+                      budget=1.0)
+        held[0] = None
+        fill = timeit(lambda buf=buf: buf.fill(1.0), budget=0.5)
+        touch = timeit(lambda shape=buf.shape: _touch_new(shape), budget=0.5)
+        out.append({"n": n, "batch": batch, "bytes": buf.nbytes, "reuse": batch / reuse,
+                    "dropped": batch / dropped, "kept": batch / kept, "gemm": batch / gemm_t,
+                    "speedup": gemm_t / reuse, "fill": batch / fill, "touch": batch / touch})
     try:
         one = timeit(_ruckig_calc(np.zeros(6), np.ones(6)), budget=0.5)
         ruckig_rate = 1.0 / one
@@ -230,15 +252,35 @@ def markdown(res) -> str:
             "median of the per-sample ratios. Goal: `plan` within 3x of Ruckig's "
             "`calculate`."]
     th = res["throughput"]
-    rows = [[r["n"], r["batch"], f"{r['fresh']:.3g}", f"{r['reuse']:.3g}", f"{r['bound']:.3g}",
-             f"{r['bytes'] / 2**20:.0f} MiB"] for r in th["rows"]]
+    rows = [[r["n"], r["batch"], f"{r['bytes'] / 2**20:.0f} MiB", f"{r['reuse']:.3g}",
+             f"{r['dropped']:.3g}", f"{r['kept']:.3g}", f"{r['gemm']:.3g}",
+             fmt_ratio(r["speedup"]), f"{r['fill']:.3g}", f"{r['touch']:.3g}"]
+            for r in th["rows"]]
     out += ["", "## Batch throughput of `JerkPlanner.nodes` (six-joint trajectories per second)",
-            "", md_table(["n", "batch", "new arrays", "reused buffer (`out=`)",
-                          "write-bandwidth bound", "output per batch"], rows), "",
-            "The bound is the rate at which this machine fills an array of the output's "
-            "size (measured in the same run): the GEMM itself is not the limit. "
+            "", md_table(["n", "batch", "output per batch", "`out=` buffer",
+                          "new arrays, each dropped", "new arrays, each kept",
+                          "numpy GEMM, `out=`", "kernel / GEMM", "ordinary-store fill",
+                          "new memory, one write per page"], rows), "",
+            "Outputs of 64 MiB and more are written by the compiled streaming kernel "
+            "(`_nodes_kernel.c`: streaming stores, split across the cores), smaller ones by "
+            "numpy's GEMM, which stays in the last-level cache there. The GEMM column is the "
+            "route taken without a C compiler, timed right after the `out=` column (below 64 "
+            "MiB the two are the same route and their ratio is noise). A GEMM writes with "
+            "ordinary stores, which read every cache line first: once the output outgrows the"
+            " cache it cannot beat the ordinary-store fill of an array of the same size. "
+            "\"Each dropped\" is a plain loop that lets go of each batch before the next call: "
+            "the planner then reuses its own output. \"Each kept\" holds every batch until the "
+            "next has been computed, so every call gets new memory from the system, one page "
+            "fault per 4 KiB: the last column is that cost alone. "
             + (f"Ruckig's `calculate` called in a loop: {th['ruckig_loop']:.3g} "
                "trajectories per second." if th["ruckig_loop"] else "")]
+    goal = [r for r in th["rows"] if r["n"] == 101 and r["batch"] == 10**4]
+    if goal:
+        g = goal[0]
+        out += ["", "**Goal, at least 10^6 six-joint trajectories per second in batches of "
+                f"10^4 (n = 101):** {g['reuse']:.3g}/s with a reused buffer, "
+                f"{g['dropped']:.3g}/s in a plain loop; {g['kept']:.3g}/s when every batch "
+                f"is kept, where new memory alone allows {g['touch']:.3g}/s."]
     return "\n".join(out)
 
 

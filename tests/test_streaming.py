@@ -31,12 +31,14 @@ def case(rng, rows, cols, m=None):
 
 @pytest.fixture
 def small_threshold(monkeypatch):
-    """Send small outputs through the kernel so that the tests stay quick."""
+    """Send small outputs through the kernel and the recycling, so that the tests
+    stay quick."""
     monkeypatch.setattr(_streaming, "STREAM_BYTES", 0)
+    monkeypatch.setattr(_streaming, "RECYCLE_MIN", 0)
 
 
 @needs_cc
-@pytest.mark.parametrize("cols", [1, 7, 8, 9, 202, 203])
+@pytest.mark.parametrize("cols", [1, 7, 8, 9, 202, 203, 1024, 1025, 2500])
 @pytest.mark.parametrize("m", [None, 6])
 def test_kernel_equals_the_gemm(rng, small_threshold, cols, m):
     x, mat, off = case(rng, 36, cols, m)
@@ -60,9 +62,9 @@ def test_kernel_on_a_buffer_not_aligned_to_cache_lines(rng, small_threshold, shi
 
 
 @needs_cc
-def test_kernel_split_across_threads(rng, small_threshold, monkeypatch):
-    monkeypatch.setattr(_streaming, "SPLIT_BYTES", 0)
-    monkeypatch.setattr(_streaming, "_workers", lambda: 3)  # cuts fall mid-row and mid-line
+@pytest.mark.parametrize("workers", [1, 3])  # 3: the cuts fall mid-row and mid-line
+def test_kernel_on_one_or_several_threads(rng, small_threshold, monkeypatch, workers):
+    monkeypatch.setattr(_streaming, "_workers", lambda: workers)
     x, mat, off = case(rng, 97, 202, 5)
     out = np.full((97, 202), np.nan)
     assert _streaming.affine_rows(x, mat, off, out)

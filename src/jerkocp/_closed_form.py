@@ -463,7 +463,7 @@ class JerkPlanner:
             which otherwise costs as much as the computation. The results are views
             of it and are overwritten by the next call that passes it. Without it
             the results are new, except that the planner reuses its own previous
-            output of 8 to 256 MiB once the caller holds no view of it any more.
+            output of 32 to 256 MiB once the caller holds no view of it any more.
 
         Returns
         -------
@@ -473,12 +473,13 @@ class JerkPlanner:
 
         Notes
         -----
-        Outputs of 8 MiB and more (about 5,000 six-joint trajectories on 101 nodes)
-        are written by a small C kernel, compiled on first use with the system
+        Outputs of 64 MiB and more (from about 7,000 six-joint trajectories on 101
+        nodes) are written by a small C kernel, compiled on first use with the system
         compiler and cached like the torque kernels, with streaming stores that
-        bypass the caches, on all cores: about 3-5x numpy's GEMM there, which is
-        limited by reading every output line before writing it. Without a compiler
-        the GEMM is used; the results agree to rounding (1e-15 relative).
+        bypass the caches, on all cores: about 3x numpy's GEMM there, which is
+        limited by reading every output line from memory before writing it. Smaller
+        outputs, and every output without a compiler, go through the GEMM; the two
+        agree to rounding (2e-16 relative).
         """
         arrays, shape = self._inputs(q_start, q_end, v_start, v_end)
         n = self.times.size
@@ -513,14 +514,14 @@ class JerkPlanner:
         """A new output array, or the previous call's once its caller holds no part of it.
 
         Fresh memory of a large batch costs a page fault per 4 KiB, as much as the
-        computation; so the planner keeps its last output of ``_streaming.STREAM_BYTES``
-        to ``KEEP_BYTES`` and reuses it when no view of it is alive any more (its
-        reference count says so): a loop that consumes each batch before asking for
-        the next then runs as fast as with ``out=``, and nothing a caller still holds
-        is ever overwritten.
+        computation; so the planner keeps its last output of 32 to 256 MiB
+        (``_streaming.RECYCLE_MIN``, ``RECYCLE_MAX``) and reuses it when no view of
+        it is alive any more (its reference count says so): a loop that consumes
+        each batch before asking for the next then runs as fast as with ``out=``,
+        and nothing a caller still holds is ever overwritten.
         """
         nbytes = 8 * math.prod(full)
-        if not _streaming.STREAM_BYTES <= nbytes <= _streaming.KEEP_BYTES:
+        if not _streaming.RECYCLE_MIN <= nbytes <= _streaming.RECYCLE_MAX:
             return np.empty(full)
         spare = self.__dict__.pop("_spare", None)  # atomic: no two calls share it
         # references: `spare` here and getrefcount's argument; any view adds its own

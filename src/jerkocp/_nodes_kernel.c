@@ -5,7 +5,7 @@
  * threads. A batch's output is far larger than the caches and is not read back here,
  * so whole cache lines are written with non-temporal (streaming) stores: they skip
  * the read-for-ownership that ordinary stores pay for each line, which halves the
- * memory traffic. The few elements of a row outside whole lines use ordinary stores.
+ * memory traffic.
  * jk_affine_rows returns 2 for the AVX2/FMA path, 1 for the portable loop (also
  * exported as jk_rows_portable, so that it is tested on machines that take the other).
  */
@@ -24,8 +24,9 @@ static inline double jk_one(const double *x, const double *M, int64_t C, int64_t
 }
 
 #ifdef JK_X86
-/* one element in the order and rounding of the vector loop (fused multiply-adds), so
- * that a value never depends on where the row lies relative to a cache line */
+#define JK_BLOCK 1024 /* doubles of scratch: 8 KiB, in L1 */
+
+/* one element in the order and rounding of the vector loop (fused multiply-adds) */
 __attribute__((target("avx2,fma")))
 static inline double jk_one_fma(const double *x, const double *M, int64_t C, int64_t j,
                                 const double *o) {
@@ -36,38 +37,65 @@ static inline double jk_one_fma(const double *x, const double *M, int64_t C, int
     return o ? s + o[j] : s;
 }
 
+/* columns j0 <= j < j1 of one row into dst[0 .. j1 - j0) */
+__attribute__((target("avx2,fma")))
+static inline void jk_compute(const double *xr, const double *M, int64_t C, const double *o,
+                              int64_t j0, int64_t j1, double *dst) {
+    const __m256d x0 = _mm256_set1_pd(xr[0]), x1 = _mm256_set1_pd(xr[1]);
+    const __m256d x2 = _mm256_set1_pd(xr[2]), x3 = _mm256_set1_pd(xr[3]);
+    int64_t j = j0;
+    for (; j + 4 <= j1; j += 4) {
+        __m256d a = _mm256_mul_pd(x0, _mm256_loadu_pd(M + j));
+        a = _mm256_fmadd_pd(x1, _mm256_loadu_pd(M + C + j), a);
+        a = _mm256_fmadd_pd(x2, _mm256_loadu_pd(M + 2 * C + j), a);
+        a = _mm256_fmadd_pd(x3, _mm256_loadu_pd(M + 3 * C + j), a);
+        if (o) a = _mm256_add_pd(a, _mm256_loadu_pd(o + j));
+        _mm256_storeu_pd(dst + (j - j0), a);
+    }
+    for (; j < j1; ++j) dst[j - j0] = jk_one_fma(xr, M, C, j, o);
+}
+
+/* src[0 .. len) to dst: whole cache lines with streaming stores, ordinary stores only
+ * for the partial lines at the two ends */
+__attribute__((target("avx2,fma")))
+static inline void jk_stream(double *dst, const double *src, int64_t len) {
+    int64_t k = 0;
+    for (; k < len && ((uintptr_t)(dst + k) & 63u); ++k) dst[k] = src[k];
+    for (; k + 8 <= len; k += 8) {
+        _mm256_stream_pd(dst + k, _mm256_loadu_pd(src + k));
+        _mm256_stream_pd(dst + k + 4, _mm256_loadu_pd(src + k + 4));
+    }
+    for (; k < len; ++k) dst[k] = src[k];
+}
+
+/* Short rows are computed a block at a time into scratch that stays in L1, and each
+ * block, contiguous in the output, is streamed out as one flat range; long rows go a
+ * piece at a time. So the lines are whole however short a row is or wherever it
+ * starts, and every element is computed the same way wherever it lands. */
 __attribute__((target("avx2,fma")))
 static void jk_rows_avx2(const double *x, const double *M, int64_t C, const double *off,
                          int64_t m, double *out, int64_t r0, int64_t r1) {
-    for (int64_t r = r0; r < r1; ++r) {
-        const double *xr = x + 4 * r;
-        const double *o = off ? off + (r % m) * C : NULL;
-        double *dst = out + r * C;
-        const __m256d x0 = _mm256_set1_pd(xr[0]), x1 = _mm256_set1_pd(xr[1]);
-        const __m256d x2 = _mm256_set1_pd(xr[2]), x3 = _mm256_set1_pd(xr[3]);
-        int64_t j = 0;
-        for (; j < C && ((uintptr_t)(dst + j) & 63u); ++j)  /* up to a cache line */
-            dst[j] = jk_one_fma(xr, M, C, j, o);
-        for (; j + 8 <= C; j += 8) {                         /* whole lines */
-            __m256d a = _mm256_mul_pd(x0, _mm256_loadu_pd(M + j));
-            __m256d b = _mm256_mul_pd(x0, _mm256_loadu_pd(M + j + 4));
-            a = _mm256_fmadd_pd(x1, _mm256_loadu_pd(M + C + j), a);
-            b = _mm256_fmadd_pd(x1, _mm256_loadu_pd(M + C + j + 4), b);
-            a = _mm256_fmadd_pd(x2, _mm256_loadu_pd(M + 2 * C + j), a);
-            b = _mm256_fmadd_pd(x2, _mm256_loadu_pd(M + 2 * C + j + 4), b);
-            a = _mm256_fmadd_pd(x3, _mm256_loadu_pd(M + 3 * C + j), a);
-            b = _mm256_fmadd_pd(x3, _mm256_loadu_pd(M + 3 * C + j + 4), b);
-            if (o) {
-                a = _mm256_add_pd(a, _mm256_loadu_pd(o + j));
-                b = _mm256_add_pd(b, _mm256_loadu_pd(o + j + 4));
+    double scratch[JK_BLOCK] __attribute__((aligned(64)));
+    if (C > JK_BLOCK) {
+        for (int64_t r = r0; r < r1; ++r) {
+            const double *o = off ? off + (r % m) * C : NULL;
+            for (int64_t j0 = 0; j0 < C; j0 += JK_BLOCK) {
+                int64_t j1 = j0 + JK_BLOCK < C ? j0 + JK_BLOCK : C;
+                jk_compute(x + 4 * r, M, C, o, j0, j1, scratch);
+                jk_stream(out + r * C + j0, scratch, j1 - j0);
             }
-            _mm256_stream_pd(dst + j, a);
-            _mm256_stream_pd(dst + j + 4, b);
         }
-        for (; j < C; ++j)                                   /* the rest of the row */
-            dst[j] = jk_one_fma(xr, M, C, j, o);
+    } else {
+        const int64_t per = JK_BLOCK / C;
+        for (int64_t rb = r0; rb < r1; rb += per) {
+            int64_t re = rb + per < r1 ? rb + per : r1;
+            for (int64_t r = rb; r < re; ++r)
+                jk_compute(x + 4 * r, M, C, off ? off + (r % m) * C : NULL, 0, C,
+                           scratch + (r - rb) * C);
+            jk_stream(out + rb * C, scratch, (re - rb) * C);
+        }
     }
-    _mm_sfence();  /* streaming stores are visible to every thread after this */
+    _mm_sfence(); /* streaming stores are visible to every thread after this */
 }
 #endif
 

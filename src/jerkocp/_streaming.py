@@ -3,12 +3,12 @@
 ``JerkPlanner.nodes`` is one affine map per trajectory and joint, ``out = x M + o``,
 whose result (16 n bytes per joint) dwarfs its input (32 bytes). For a large batch the
 cost is writing memory: with ordinary stores every cache line is first read, then
-written back (read-for-ownership), which is what limits numpy's GEMM to about 40 %
-of the machine's write bandwidth there. ``_nodes_kernel.c`` writes whole lines with
-streaming stores instead and is split across the cores: about 3-5x the GEMM's rate on
-a batch of 10^4 six-joint trajectories on 101 nodes (docs/benchmarks.md).
+written back (read-for-ownership), which holds numpy's GEMM to the rate of
+``ndarray.fill`` once the output outgrows the cache. ``_nodes_kernel.c`` writes whole
+lines with streaming stores instead, split across the cores: 2-4x the GEMM's rate on a
+batch of 10^4 six-joint trajectories on 101 nodes (docs/benchmarks.md).
 
-It is compiled on first use (well under a second) and cached like the torque
+It is compiled on first use (a fraction of a second) and cached like the torque
 kernels; without a C compiler :func:`affine_rows` returns ``False`` and the caller
 uses numpy, with identical results up to rounding.
 """
@@ -27,15 +27,18 @@ import numpy as np
 
 from ._compile import cache_dir, compile_shared
 
-__all__ = ["affine_rows", "disabled", "STREAM_BYTES", "SPLIT_BYTES", "KEEP_BYTES"]
+__all__ = ["affine_rows", "disabled", "STREAM_BYTES", "RECYCLE_MIN", "RECYCLE_MAX"]
 
-#: outputs at least this large go through the kernel (smaller ones stay in the caches,
-#: where numpy's GEMM is as fast and the caller reads them back soonest)
-STREAM_BYTES = 8 << 20
-#: ... and at least this large are split across the cores
-SPLIT_BYTES = 24 << 20
-#: ``JerkPlanner.nodes`` recycles its own outputs up to this size (see ``_output``)
-KEEP_BYTES = 256 << 20
+#: outputs at least this large go through the kernel, split across the cores. Smaller
+#: ones stay in the last-level cache between calls, where ordinary stores are not
+#: slowed by reading lines from memory and numpy's GEMM is as fast or faster (measured
+#: here: GEMM ahead at 20 and 47 MiB, the kernel 3x ahead at 92 MiB), and where a
+#: caller reads them back soonest.
+STREAM_BYTES = 64 << 20
+#: ``JerkPlanner.nodes`` recycles its own outputs between these sizes (see ``_output``):
+#: from the size at which glibc maps every allocation afresh up to a bound on the memory
+#: a planner keeps after its caller has let go of a batch
+RECYCLE_MIN, RECYCLE_MAX = 32 << 20, 256 << 20
 
 _SOURCE = Path(__file__).with_name("_nodes_kernel.c")
 _LOCK = threading.Lock()
@@ -109,7 +112,7 @@ def affine_rows(x, mat, offset, out) -> bool:
     args = (x.ctypes.data, mat.ctypes.data, cols,
             None if offset is None else offset.ctypes.data,
             1 if offset is None else offset.shape[0], out.ctypes.data)
-    parts = _workers() if out.nbytes >= SPLIT_BYTES else 1
+    parts = max(1, min(_workers(), rows))
     cuts = np.linspace(0, rows, parts + 1).astype(np.int64)
     # ctypes releases the GIL: the helpers and this thread write disjoint rows at once
     jobs = [_pool().submit(func, *args, int(a), int(b))
