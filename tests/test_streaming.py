@@ -94,7 +94,8 @@ def test_small_outputs_and_disabled_kernel_decline(rng):
     assert np.isnan(out).all()
 
 
-@pytest.mark.parametrize("acc", [{}, {"a_start": [0.5, -1.0, 0.0], "a_end": [1.0, 0.0, 2.0]}])
+@pytest.mark.parametrize("acc", [{}, {"a_start": 0.3, "a_end": -0.2},
+                                 {"a_start": [0.5, -1.0, 0.0], "a_end": [1.0, 0.0, 2.0]}])
 def test_planner_nodes_same_with_and_without_the_kernel(rng, small_threshold, acc):
     p = JerkPlanner(np.cumsum(rng.uniform(0.05, 0.2, 31)), **acc)
     q0, q1, v1 = (rng.normal(size=(5, 4, 3)) for _ in range(3))

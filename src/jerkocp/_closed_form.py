@@ -476,7 +476,7 @@ class JerkPlanner:
         Outputs of 64 MiB and more (from about 7,000 six-joint trajectories on 101
         nodes) are written by a small C kernel, compiled on first use with the system
         compiler and cached like the torque kernels, with streaming stores that
-        bypass the caches, on all cores: about 3x numpy's GEMM there, which is
+        bypass the caches, on all cores: 2-3x numpy's GEMM there, which is
         limited by reading every output line from memory before writing it. Smaller
         outputs, and every output without a compiler, go through the GEMM; the two
         agree to rounding (2e-16 relative).
