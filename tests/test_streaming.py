@@ -3,7 +3,7 @@ on every path (AVX2 and portable loop, split across threads, misaligned buffers,
 end accelerations), never used where it would be wrong, and the output recycling never
 overwrites what a caller still holds."""
 
-import ctypes
+import multiprocessing
 import pickle
 
 import numpy as np
@@ -12,7 +12,8 @@ import pytest
 from jerkocp import JerkPlanner, _streaming
 from jerkocp._compile import compiler
 
-needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler")
+needs_cc = pytest.mark.skipif(compiler() is None or _streaming._library() is None,
+                              reason="no C compiler, or a CPU without AVX2 and FMA")
 
 
 def reference(x, mat, offset):
@@ -72,16 +73,25 @@ def test_kernel_on_one_or_several_threads(rng, small_threshold, monkeypatch, wor
 
 
 @needs_cc
-def test_portable_loop_equals_the_gemm(rng):
-    assert _streaming._library() is not None
-    lib = ctypes.CDLL(str(_streaming._STATE["path"]))
-    x, mat, off = case(rng, 12, 202, 6)
-    out = np.full((12, 202), np.nan)
-    lib.jk_rows_portable(*(ctypes.c_void_p(a.ctypes.data) for a in (x, mat)),
-                         ctypes.c_int64(202), ctypes.c_void_p(off.ctypes.data),
-                         ctypes.c_int64(6), ctypes.c_void_p(out.ctypes.data),
-                         ctypes.c_int64(0), ctypes.c_int64(12))
+@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="no fork")
+def test_kernel_in_a_forked_child(rng, small_threshold, monkeypatch):
+    """The helper threads do not survive fork(): the child must make its own, not
+    wait forever on the parent's pool."""
+    monkeypatch.setattr(_streaming, "_workers", lambda: 2)
+    x, mat, off = case(rng, 60, 202, 6)
+    assert _streaming.affine_rows(x, mat, off, np.empty((60, 202)))  # the pool exists
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        out = pool.apply_async(_affine_in_child, (x, mat, off)).get(timeout=60)
     np.testing.assert_allclose(out, reference(x, mat, off), rtol=1e-14, atol=1e-14)
+
+
+def _affine_in_child(x, mat, off):
+    _streaming.STREAM_BYTES = 0
+    _streaming._workers = lambda: 2
+    out = np.full((x.shape[0], mat.shape[1]), np.nan)
+    assert _streaming.affine_rows(x, mat, off, out)
+    return out
 
 
 def test_small_outputs_and_disabled_kernel_decline(rng):

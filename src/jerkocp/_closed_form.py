@@ -478,8 +478,8 @@ class JerkPlanner:
         compiler and cached like the torque kernels, with streaming stores that
         bypass the caches, on all cores: 2-3x numpy's GEMM there, which is
         limited by reading every output line from memory before writing it. Smaller
-        outputs, and every output without a compiler, go through the GEMM; the two
-        agree to rounding (2e-16 relative).
+        outputs, and every output without a C compiler or on a CPU without AVX2 and
+        FMA, go through the GEMM; the two agree to rounding (2e-16 relative).
         """
         arrays, shape = self._inputs(q_start, q_end, v_start, v_end)
         n = self.times.size

@@ -5,9 +5,8 @@
  * threads. A batch's output is far larger than the caches and is not read back here,
  * so whole cache lines are written with non-temporal (streaming) stores: they skip
  * the read-for-ownership that ordinary stores pay for each line, which halves the
- * memory traffic.
- * jk_affine_rows returns 2 for the AVX2/FMA path, 1 for the portable loop (also
- * exported as jk_rows_portable, so that it is tested on machines that take the other).
+ * memory traffic. Only x86-64 with AVX2 and FMA (jk_streaming_available): elsewhere
+ * the library keeps to numpy.
  */
 #include <stddef.h>
 #include <stdint.h>
@@ -16,12 +15,6 @@
 #include <immintrin.h>
 #define JK_X86 1
 #endif
-
-static inline double jk_one(const double *x, const double *M, int64_t C, int64_t j,
-                            const double *o) {
-    double s = x[0] * M[j] + x[1] * M[C + j] + x[2] * M[2 * C + j] + x[3] * M[3 * C + j];
-    return o ? s + o[j] : s;
-}
 
 #ifdef JK_X86
 #define JK_BLOCK 1024 /* doubles of scratch: 8 KiB, in L1 */
@@ -99,24 +92,19 @@ static void jk_rows_avx2(const double *x, const double *M, int64_t C, const doub
 }
 #endif
 
-void jk_rows_portable(const double *x, const double *M, int64_t C, const double *off,
-                             int64_t m, double *out, int64_t r0, int64_t r1) {
-    for (int64_t r = r0; r < r1; ++r) {
-        const double *xr = x + 4 * r;
-        const double *o = off ? off + (r % m) * C : NULL;
-        double *dst = out + r * C;
-        for (int64_t j = 0; j < C; ++j) dst[j] = jk_one(xr, M, C, j, o);
-    }
+/* 1 when this CPU can run jk_affine_rows (x86-64 with AVX2 and FMA), else 0: callers
+ * then keep to numpy, whose GEMM is the better portable loop */
+int jk_streaming_available(void) {
+#ifdef JK_X86
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+    return 0;
+#endif
 }
 
-int jk_affine_rows(const double *x, const double *M, int64_t C, const double *off,
-                   int64_t m, double *out, int64_t r0, int64_t r1) {
 #ifdef JK_X86
-    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
-        jk_rows_avx2(x, M, C, off, m, out, r0, r1);
-        return 2;
-    }
-#endif
-    jk_rows_portable(x, M, C, off, m, out, r0, r1);
-    return 1;
+void jk_affine_rows(const double *x, const double *M, int64_t C, const double *off,
+                    int64_t m, double *out, int64_t r0, int64_t r1) {
+    jk_rows_avx2(x, M, C, off, m, out, r0, r1);
 }
+#endif

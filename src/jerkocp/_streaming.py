@@ -9,8 +9,9 @@ lines with streaming stores instead, split across the cores: 2-4x the GEMM's rat
 batch of 10^4 six-joint trajectories on 101 nodes (docs/benchmarks.md).
 
 It is compiled on first use (a fraction of a second) and cached like the torque
-kernels; without a C compiler :func:`affine_rows` returns ``False`` and the caller
-uses numpy, with identical results up to rounding.
+kernels. It needs x86-64 with AVX2 and FMA; elsewhere, or without a C compiler,
+:func:`affine_rows` returns ``False`` and the caller uses numpy, with identical results
+up to rounding. The helper threads are made anew in a forked child.
 """
 
 from __future__ import annotations
@@ -57,12 +58,13 @@ def _library():
             digest = hashlib.sha256(_SOURCE.read_bytes()).hexdigest()[:16]
             lib = cache_dir() / f"nodes_{digest}.so"
             if compile_shared(_SOURCE, lib, flags=("-O2",)):
-                _STATE["path"] = lib
-                func = ctypes.CDLL(str(lib)).jk_affine_rows
-                ptr, i64 = ctypes.c_void_p, ctypes.c_int64
-                func.argtypes = [ptr, ptr, i64, ptr, i64, ptr, i64, i64]
-                func.restype = ctypes.c_int
-        except OSError:
+                cdll = ctypes.CDLL(str(lib))
+                if cdll.jk_streaming_available():
+                    func = cdll.jk_affine_rows
+                    ptr, i64 = ctypes.c_void_p, ctypes.c_int64
+                    func.argtypes = [ptr, ptr, i64, ptr, i64, ptr, i64, i64]
+                    func.restype = None
+        except (OSError, AttributeError):  # not loadable, or built without the kernel
             func = None
         _STATE["lib"] = func
         return func
@@ -86,6 +88,14 @@ def _workers() -> int:
     except (AttributeError, OSError):
         cores = os.cpu_count() or 1
     return max(1, min(cores, 4))
+
+
+def _forget_pool():
+    _STATE.pop("pool", None)  # a forked child has the pool object but not its threads
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 def _pool() -> ThreadPoolExecutor:
