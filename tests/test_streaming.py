@@ -94,6 +94,23 @@ def _affine_in_child(x, mat, off):
     return out
 
 
+@needs_cc
+def test_avx2_and_avx512_kernels_give_the_same_bits(rng):
+    """On an AVX-512 machine the AVX2 kernel is otherwise never run: compare the two."""
+    if _streaming._STATE.get("level") != 2:
+        pytest.skip("this CPU has no AVX-512")
+    cdll = _streaming._STATE["cdll"]
+    x, mat, off = case(rng, 61, 203, 6)
+    outs = []
+    for isa in ("avx2", "avx512"):
+        out = np.full((61, 203), np.nan)
+        _streaming._entry(cdll, isa)(x.ctypes.data, mat.ctypes.data, 203, off.ctypes.data,
+                                     6, out.ctypes.data, 0, 61)
+        outs.append(out)
+    np.testing.assert_allclose(outs[0], reference(x, mat, off), rtol=1e-14, atol=1e-14)
+    np.testing.assert_array_equal(outs[0], outs[1])
+
+
 def test_small_outputs_and_disabled_kernel_decline(rng):
     x, mat, off = case(rng, 6, 202)
     out = np.full((6, 202), np.nan)

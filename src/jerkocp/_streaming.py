@@ -46,6 +46,15 @@ _LOCK = threading.Lock()
 _STATE: dict = {}
 
 
+def _entry(cdll, isa):
+    """The kernel of one instruction set (``"avx2"``, ``"avx512"``) of a loaded library."""
+    func = getattr(cdll, f"jk_affine_rows_{isa}")
+    ptr, i64 = ctypes.c_void_p, ctypes.c_int64
+    func.argtypes = [ptr, ptr, i64, ptr, i64, ptr, i64, i64]
+    func.restype = None
+    return func
+
+
 def _library():
     """The loaded kernel, or ``None`` when it cannot be compiled or loaded."""
     if "lib" in _STATE:
@@ -59,11 +68,10 @@ def _library():
             lib = cache_dir() / f"nodes_{digest}.so"
             if compile_shared(_SOURCE, lib, flags=("-O2",)):
                 cdll = ctypes.CDLL(str(lib))
-                if cdll.jk_streaming_available():
-                    func = cdll.jk_affine_rows
-                    ptr, i64 = ctypes.c_void_p, ctypes.c_int64
-                    func.argtypes = [ptr, ptr, i64, ptr, i64, ptr, i64, i64]
-                    func.restype = None
+                level = cdll.jk_streaming_available()
+                if level:
+                    func = _entry(cdll, "avx512" if level == 2 else "avx2")
+                    _STATE["cdll"], _STATE["level"] = cdll, level
         except (OSError, AttributeError):  # not loadable, or built without the kernel
             func = None
         _STATE["lib"] = func
