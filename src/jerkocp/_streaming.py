@@ -5,11 +5,12 @@ whose result (16 n bytes per joint) dwarfs its input (32 bytes). For a large bat
 cost is writing memory: with ordinary stores every cache line is first read, then
 written back (read-for-ownership), which holds numpy's GEMM to the rate of
 ``ndarray.fill`` once the output outgrows the cache. ``_nodes_kernel.c`` writes whole
-lines with streaming stores instead, split across the cores: 2-4x the GEMM's rate on a
+lines with streaming stores instead, split across the cores: 2-3x the GEMM's rate on a
 batch of 10^4 six-joint trajectories on 101 nodes (docs/benchmarks.md).
 
 It is compiled on first use (a fraction of a second) and cached like the torque
-kernels. It needs x86-64 with AVX2 and FMA; elsewhere, or without a C compiler,
+kernels. It needs x86-64 with AVX2 and FMA (and uses AVX-512 where the CPU has it,
+for the same bits); elsewhere, or without a C compiler,
 :func:`affine_rows` returns ``False`` and the caller uses numpy, with identical results
 up to rounding. The helper threads are made anew in a forked child.
 """
@@ -98,12 +99,14 @@ def _workers() -> int:
     return max(1, min(cores, 4))
 
 
-def _forget_pool():
-    _STATE.pop("pool", None)  # a forked child has the pool object but not its threads
+def _after_fork_in_child():
+    global _LOCK
+    _LOCK = threading.Lock()  # another thread may have held it at the fork
+    _STATE.pop("pool", None)  # the child has the pool object but not its threads
 
 
 if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_forget_pool)
+    os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 def _pool() -> ThreadPoolExecutor:
