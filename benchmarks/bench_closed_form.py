@@ -261,10 +261,10 @@ def markdown(res) -> str:
                           "new arrays, each dropped", "new arrays, each kept",
                           "numpy GEMM, `out=`", "kernel / GEMM", "ordinary-store fill",
                           "new memory, one write per page"], rows), "",
-            "Outputs of 64 MiB and more are written by the compiled streaming kernel "
+            "Outputs of 32 MiB and more are written by the compiled streaming kernel "
             "(`_nodes_kernel.c`: streaming stores, split across the cores), smaller ones by "
             "numpy's GEMM, which stays in the last-level cache there. The GEMM column is the "
-            "route taken without a C compiler, timed right after the `out=` column (below 64 "
+            "route taken without a C compiler, timed right after the `out=` column (below 32 "
             "MiB the two are the same route and their ratio is noise). A GEMM writes with "
             "ordinary stores, which read every cache line first: once the output outgrows the"
             " cache it cannot beat the ordinary-store fill of an array of the same size. "

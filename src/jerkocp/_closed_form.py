@@ -473,7 +473,7 @@ class JerkPlanner:
 
         Notes
         -----
-        Outputs of 64 MiB and more (from about 7,000 six-joint trajectories on 101
+        Outputs of 32 MiB and more (from about 3,500 six-joint trajectories on 101
         nodes) are written by a small C kernel, compiled on first use with the system
         compiler and cached like the torque kernels, with streaming stores that
         bypass the caches, on all cores: 2-3x numpy's GEMM there, which is

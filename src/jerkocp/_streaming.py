@@ -32,11 +32,12 @@ from ._compile import cache_dir, compile_shared
 __all__ = ["affine_rows", "disabled", "STREAM_BYTES", "RECYCLE_MIN", "RECYCLE_MAX"]
 
 #: outputs at least this large go through the kernel, split across the cores. Smaller
-#: ones stay in the last-level cache between calls, where ordinary stores are not
-#: slowed by reading lines from memory and numpy's GEMM is as fast or faster (measured
-#: here: GEMM ahead at 20 and 47 MiB, the kernel 3x ahead at 92 MiB), and where a
-#: caller reads them back soonest.
-STREAM_BYTES = 64 << 20
+#: ones usually stay in the last-level cache between calls, where ordinary stores are
+#: not slowed by reading lines from memory and numpy's GEMM is faster, and where a
+#: caller reads them back soonest. Measured here, batch 10^4: GEMM 1.4x ahead at 10-28
+#: MiB; at 38-47 MiB the kernel 2x ahead with the machine loaded, GEMM 1.2x ahead idle;
+#: the kernel 2-3x ahead from 65 MiB.
+STREAM_BYTES = 32 << 20
 #: ``JerkPlanner.nodes`` recycles its own outputs between these sizes (see ``_output``):
 #: from the size at which glibc maps every allocation afresh up to a bound on the memory
 #: a planner keeps after its caller has let go of a batch
