@@ -73,24 +73,45 @@ class _Projection:
 
     def __init__(self, t, fix_start, fix_end, via_times=()):
         self.t = t
-        self.T = float(t[-1] - t[0])
-        s = (t - t[0]) / self.T
-        s[-1] = 1.0
-        hn = np.diff(s)
-        self.hn = hn
+        self.T = T = float(t[-1] - t[0])
+        self.h = np.diff(t)  # exact differences of t (kept for the integration) ...
+        hn = self.h * (1.0 / T)  # ... then one rounding: not diff of rounded sigma
         self.fix_start, self.fix_end = fix_start, fix_end
-        rows, g = [_kernel_means(s, hn, 1.0, 2), _kernel_means(s, hn, 1.0, 1)], [0.5, 1.0]
+        self.via_tau = np.asarray([(tv - t[0]) / T for tv in via_times], dtype=float)
+        m = 2 + int(fix_end) + self.via_tau.size
+        M = self.M = np.empty((m, hn.size))  # (m, n-1), filled in place: n is up to 10^6
+        # the end conditions (tau = 1): with r = 1 - sigma at the nodes, the means of
+        # r and r^2/2 over interval i are (a + b)/2 and (a^2 + ab + b^2)/6 for a = r_i,
+        # b = r_{i+1}; a, b >= 0, so 4((a + b)/2)^2 - ab loses no digits
+        r = np.subtract(t[-1], t)
+        r *= 1.0 / T
+        r[0], r[-1] = 1.0, 0.0
+        a, b = r[:-1], r[1:]
+        np.add(a, b, out=M[1])
+        M[1] *= 0.5
+        np.multiply(a, b, out=M[0])
+        np.multiply(M[1], M[1], out=r[:-1])  # r is no longer needed
+        r[:-1] *= 4.0
+        np.subtract(r[:-1], M[0], out=M[0])
+        M[0] *= 1.0 / 6.0
+        g = [0.5, 1.0]
         if fix_end:
-            rows.append(np.ones_like(hn))
+            M[2] = 1.0
             g.append(1.0)
-        self.via_tau = np.asarray([(tv - t[0]) / self.T for tv in via_times], dtype=float)
-        for tau in self.via_tau:
-            rows.append(_kernel_means(s, hn, tau, 2))
-            g.append(0.5 * tau * tau)
-        self.M = np.array(rows)  # (m, n-1)
+        if self.via_tau.size:
+            s = (t - t[0]) / T
+            s[-1] = 1.0
+            for k, tau in enumerate(self.via_tau):
+                M[m - self.via_tau.size + k] = _kernel_means(s, hn, tau, 2)
+                g.append(0.5 * tau * tau)
         self.g = np.array(g)
-        m = self.M.shape[0]
-        gram = (self.M * hn) @ self.M.T
+        # Gram matrix sum_i hn_i M_k,i M_l,i: a dot product per entry, no (m, n) copy
+        gram = np.empty((m, m))
+        weighted = np.empty(hn.size)
+        for k in range(m):
+            np.multiply(M[k], hn, out=weighted)
+            for j in range(k, m):
+                gram[k, j] = gram[j, k] = np.dot(weighted, M[j])
         if fix_start:
             kkt = gram
         else:
@@ -119,11 +140,12 @@ class _Projection:
         sol = self._kkt_pinv @ rhs
         return sol, kkt @ sol - rhs
 
-    def solve(self, q1, qn, v1, vn, a1=None, an=None, via_q=None):
+    def solve(self, q1, qn, v1, vn, a1=None, an=None, via_q=None, *, real=False):
         """Optimal (alpha_1, u) in normalised units for columns of boundary data.
 
         Each argument has shape (k,) (k columns: joints, or basis directions).
-        Returns ``alpha1`` (k,) and ``u`` (n-1, k).
+        Returns ``alpha1`` (k,) and ``u`` (n-1, k); with ``real`` in real units
+        (``alpha1 / T^2``, ``u / T^3``, scaled through the multipliers: no pass over n).
         """
         T = self.T
         v1n, vnn = v1 * T, vn * T
@@ -147,18 +169,21 @@ class _Projection:
                 "the boundary conditions, fixed accelerations and via points over-determine "
                 f"the spline on this grid of {self.t.size} nodes: add nodes to `times`."
             )
+        if real:
+            return a1n / T**2, self.M.T @ (lam / T**3)
         u = self.M.T @ lam  # (n-1, k)
         return a1n, u
 
 
-def _integrate(t, q1, v1, a1, u):
+def _integrate(t, q1, v1, a1, u, h=None):
     """Exact integration of the triple integrator with piecewise-constant jerk ``u``.
 
-    All arguments are in real units; ``q1, v1, a1`` are (k,) and ``u`` is (n-1, k).
+    All arguments are in real units; ``q1, v1, a1`` are (k,) and ``u`` is (n-1, k);
+    ``h`` is ``np.diff(t)`` when the caller has it.
     Returns the PPoly coefficients ``c`` (4, n-1, k) in powers of ``t - t_i``
     (``c = [u/6, alpha_i/2, v_i, q_i]``) and the last node's (q, v, alpha).
     """
-    h = np.diff(t)[:, None]
+    h = (np.diff(t) if h is None else h)[:, None]
     k = u.shape[1]
     c = np.empty((4, t.size - 1, k))
     jerk6, acc2, vel, pos = c
@@ -169,16 +194,17 @@ def _integrate(t, q1, v1, a1, u):
     acc2[1:] += a1  # alpha_i
     a_end = acc2[-1] + du[-1]
     # v_{i+1} - v_i = h (alpha_i + du/2)
-    inc = 0.5 * du
+    inc = np.multiply(du, 0.5)
     inc += acc2
     inc *= h
     vel[0] = v1
     np.cumsum(inc[:-1], axis=0, out=vel[1:])
     vel[1:] += v1
     v_end = vel[-1] + inc[-1]
+    acc2 *= 0.5  # alpha_i / 2 from here on, as the coefficient wants
     # q_{i+1} - q_i = h (v_i + h (alpha_i / 2 + du / 6))
     np.multiply(du, 1.0 / 6.0, out=inc)
-    inc += 0.5 * acc2
+    inc += acc2
     inc *= h
     inc += vel
     inc *= h
@@ -186,13 +212,12 @@ def _integrate(t, q1, v1, a1, u):
     np.cumsum(inc[:-1], axis=0, out=pos[1:])
     pos[1:] += q1
     q_end = pos[-1] + inc[-1]
-    acc2 *= 0.5
     return c, (q_end, v_end, a_end)
 
 
-def _spline_from_projection(t, proj, a1n, u_n, q1, v1, scalar):
-    T = proj.T
-    c, _ = _integrate(t, q1, v1, a1n / T**2, u_n / T**3)
+def _spline_from_projection(t, proj, a1, u, q1, v1, scalar):
+    """The spline of the optimum from ``proj.solve(..., real=True)``."""
+    c, _ = _integrate(t, q1, v1, a1, u, proj.h)
     if scalar:
         c = c[..., 0]
     return ClampedCubicSpline.construct_fast(c, t, True, 0)
@@ -290,9 +315,9 @@ def minimize_jerk(times, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a
         jd.scalar = False
     v = jd.values
     proj = _Projection(t, v["a_start"] is not None, v["a_end"] is not None, via_times)
-    a1n, u = proj.solve(v["q_start"], v["q_end"], v["v_start"], v["v_end"],
-                        v["a_start"], v["a_end"], via_q)
-    return _spline_from_projection(t, proj, a1n, u, v["q_start"], v["v_start"], jd.scalar)
+    a1, u = proj.solve(v["q_start"], v["q_end"], v["v_start"], v["v_end"],
+                       v["a_start"], v["a_end"], via_q, real=True)
+    return _spline_from_projection(t, proj, a1, u, v["q_start"], v["v_start"], jd.scalar)
 
 
 # ----------------------------------------------------------------------------------------
@@ -369,7 +394,7 @@ class JerkPlanner:
     def _node_matrices(t, proj, a1n, u_n, q1, v1):
         """Node positions, velocities, accelerations (n, k) and jerks (n-1, k)."""
         T = proj.T
-        c, last = _integrate(t, q1, v1, a1n / T**2, u_n / T**3)
+        c, last = _integrate(t, q1, v1, a1n / T**2, u_n / T**3, proj.h)
         pos, vel, acc = (np.vstack([c[3 - j], last[j][None]]) for j in range(3))
         acc[:-1] *= 2.0
         return pos, vel, acc, 6.0 * c[0]
