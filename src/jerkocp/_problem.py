@@ -24,7 +24,7 @@ from ._dynamics import as_inverse_dynamics, inertia_diagonal, robot_joints
 from ._grid import as_array, as_count, as_joint_values, as_margin, as_positive, as_times
 from ._limits import Limits
 from ._solution import Solution
-from ._solvers import SolverSpec, quiet_fds, raise_for_status
+from ._solvers import SolverSpec, quiet_fds, raise_for_status, solver_errors
 from ._spline import ClampedCubicSpline
 from ._transcription import SplineSymbols
 from .exceptions import InfeasibleError
@@ -438,7 +438,8 @@ class JerkProblem:
         if torque_instants is not None:
             from ._torque import build_torque_nlp
 
-            built = build_torque_nlp(self, spec, torque_instants)
+            with solver_errors(spec):
+                built = build_torque_nlp(self, spec, torque_instants)
         if built is not None:
             self._cache[key] = built
             return built
@@ -447,7 +448,8 @@ class JerkProblem:
         S = self._sym
         qp = (torque_instants is None and self.time_weight is None
               and ca.is_quadratic(f, S.x) and ca.is_linear(g, S.x))
-        fn = spec.build({"x": S.x, "p": S.p, "f": f, "g": g}, qp)
+        with solver_errors(spec):
+            fn = spec.build({"x": S.x, "p": S.p, "f": f, "g": g}, qp)
         if len(self._cache) >= 8:  # refinement rounds and option sets: keep a few
             self._cache.pop(next(iter(self._cache)))
         self._cache[key] = (fn, lbg, ubg)
@@ -512,7 +514,7 @@ class JerkProblem:
         while True:
             fn, lbg, ubg = self._solver(spec, instants)
             t0 = time.perf_counter()
-            with quiet_fds(not verbose):
+            with quiet_fds(not verbose), solver_errors(spec):
                 res = fn(x0=x0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=lbg, ubg=ubg)
             elapsed += time.perf_counter() - t0
             stats = fn.stats()

@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import sys
 
 import casadi as ca
 
 from .exceptions import InfeasibleError, SolverError
 
-__all__ = ["SolverSpec", "raise_for_status", "quiet_fds", "QP_SOLVERS"]
+__all__ = ["SolverSpec", "raise_for_status", "quiet_fds", "solver_errors", "casadi_reason",
+           "QP_SOLVERS"]
 
 #: QP plugins of CasADi, with options that keep them quiet and tight
 QP_SOLVERS = {
@@ -29,24 +31,70 @@ _IPOPT_INFEASIBLE = {"Infeasible_Problem_Detected"}
 
 @contextlib.contextmanager
 def quiet_fds(enabled=True):
-    """Silence the C-level standard output (qpOASES prints a banner) while solving."""
+    """Silence standard output and error while solving, at the C level (qpOASES prints
+    a banner) and in Python's streams (CasADi writes there, e.g. the dump of a failing
+    call's inputs, which a notebook or pytest would otherwise show)."""
     if not enabled:
         yield
         return
     sys.stdout.flush()
+    sys.stderr.flush()
+    with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink), \
+            contextlib.redirect_stderr(sink):
+        try:
+            saved = [os.dup(1), os.dup(2)]
+        except OSError:  # no real file descriptors (embedded interpreters)
+            yield
+            return
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 1)
+            os.dup2(devnull, 2)
+            yield
+        finally:
+            for fd, copy in zip((1, 2), saved, strict=True):
+                os.dup2(copy, fd)
+                os.close(copy)
+            os.close(devnull)
+
+
+_LOCATION = re.compile(r"^\.\.\./casadi/\S+?:\d+:\s*")
+
+
+def casadi_reason(exc) -> str:
+    """The one line of a CasADi error that says what went wrong, without the call
+    chain, source locations and failed assertions around it; CasADi's option
+    suggestions become "(did you mean a, b?)"."""
+    text = str(exc)
+    head, _, suggestions = text.partition("Did you mean one of the following?")
+    keep = []
+    for line in head.splitlines():
+        line = _LOCATION.sub("", line.strip())
+        if (not line or line.startswith("Error in Function::") or "Error calling" in line
+                or (line.startswith("Assertion") and line.endswith("failed:"))):
+            continue
+        keep.append(line)
+    reason = " ".join(keep[-2:]) if keep else text.strip().splitlines()[-1]
+    names = re.findall(r'>\s*"([^"]+)"', suggestions)
+    if names:
+        reason += f" (did you mean {', '.join(names[:5])}?)"
+    return reason
+
+
+@contextlib.contextmanager
+def solver_errors(spec):
+    """Turn CasADi's exceptions while building or calling a solver into ours: a
+    ``ValueError`` naming the options when the caller gave any (the problem itself is
+    ours, so they are the suspects), else a ``SolverError`` with CasADi's reason."""
     try:
-        saved = os.dup(1)
-    except OSError:  # no real file descriptor (embedded interpreters)
         yield
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
+    except RuntimeError as exc:
+        reason = casadi_reason(exc)
+        if spec.options:
+            names = ", ".join(f"`{k}`" for k in sorted(spec.options))
+            raise ValueError(f"`solver={spec.name!r}` does not accept the options given "
+                             f"({names}): {reason}") from None
+        raise SolverError(f"{spec.name} failed: {reason}", status="exception") from None
 
 
 def _merge(base, extra):

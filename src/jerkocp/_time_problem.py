@@ -22,7 +22,7 @@ from ._dynamics import robot_joints
 from ._grid import as_array, as_count, as_joint_values, as_margin, as_positive
 from ._problem import limits_and_dynamics
 from ._solution import Solution
-from ._solvers import SolverSpec, quiet_fds, raise_for_status
+from ._solvers import SolverSpec, quiet_fds, raise_for_status, solver_errors
 from ._spline import ClampedCubicSpline
 from .exceptions import InfeasibleError
 
@@ -157,9 +157,11 @@ class TimeJerkProblem:
             ubg.append(np.broadcast_to(hi, expr.shape).ravel(order="F"))
         opts_ipopt = {"print_level": 5 if spec.verbose else 0, "sb": "yes"}
         opts_ipopt.update(spec.options)
-        solver = ca.nlpsol("jerkocp_time", "ipopt", {"x": x, "f": f, "g": ca.vertcat(*gs)},
-                           {"ipopt": opts_ipopt, "print_time": spec.verbose,
-                            "error_on_fail": False})
+        with solver_errors(spec):
+            solver = ca.nlpsol("jerkocp_time", "ipopt",
+                               {"x": x, "f": f, "g": ca.vertcat(*gs)},
+                               {"ipopt": opts_ipopt, "print_time": spec.verbose,
+                                "error_on_fail": False})
         lbx = np.full(x.numel(), -np.inf)
         ubx = np.full(x.numel(), np.inf)
         lbx[: n - 1] = 1e-3 * float(np.min(self._h0))  # durations stay positive
@@ -253,7 +255,7 @@ class TimeJerkProblem:
         while True:
             solver, lbg, ubg, lbx, ubx = self._build(spec, samples)
             t0 = time.perf_counter()
-            with quiet_fds(not verbose):
+            with quiet_fds(not verbose), solver_errors(spec):
                 res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             elapsed += time.perf_counter() - t0
             stats = solver.stats()
