@@ -501,10 +501,11 @@ class JerkPlanner:
         Outputs of 32 MiB and more (from about 3,500 six-joint trajectories on 101
         nodes) are written by a small C kernel, compiled on first use with the system
         compiler and cached like the torque kernels, with streaming stores that
-        bypass the caches, on all cores: 2-3x numpy's GEMM there, which is
-        limited by reading every output line from memory before writing it. Smaller
-        outputs, and every output without a C compiler or on a CPU without AVX2 and
-        FMA, go through the GEMM; the two agree to rounding (2e-16 relative).
+        bypass the caches, on all cores: 1.8-4x the rate of numpy's GEMM there (on
+        the benchmark machine, idle or loaded), which is limited by reading every
+        output line from memory before writing it. Smaller outputs, and every output
+        without a C compiler or on a CPU without AVX2 and FMA, go through the GEMM;
+        the two agree to rounding (2e-16 relative).
         """
         arrays, shape = self._inputs(q_start, q_end, v_start, v_end)
         n = self.times.size

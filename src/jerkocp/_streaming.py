@@ -5,7 +5,7 @@ whose result (16 n bytes per joint) dwarfs its input (32 bytes). For a large bat
 cost is writing memory: with ordinary stores every cache line is first read, then
 written back (read-for-ownership), which holds numpy's GEMM to the rate of
 ``ndarray.fill`` once the output outgrows the cache. ``_nodes_kernel.c`` writes whole
-lines with streaming stores instead, split across the cores: 2-3x the GEMM's rate on a
+lines with streaming stores instead, split across the cores: 1.8-4x the GEMM's rate on a
 batch of 10^4 six-joint trajectories on 101 nodes (docs/benchmarks.md).
 
 It is compiled on first use (a fraction of a second) and cached like the torque
@@ -36,7 +36,7 @@ __all__ = ["affine_rows", "disabled", "STREAM_BYTES", "RECYCLE_MIN", "RECYCLE_MA
 #: not slowed by reading lines from memory and numpy's GEMM is faster, and where a
 #: caller reads them back soonest. Measured here, batch 10^4: GEMM 1.4x ahead at 10-28
 #: MiB; at 38-47 MiB the kernel 2x ahead with the machine loaded, GEMM 1.2x ahead idle;
-#: the kernel 2-3x ahead from 65 MiB.
+#: the kernel 1.8-4x ahead from 65 MiB.
 STREAM_BYTES = 32 << 20
 #: ``JerkPlanner.nodes`` recycles its own outputs between these sizes (see ``_output``):
 #: from the size at which glibc maps every allocation afresh up to a bound on the memory
