@@ -323,6 +323,16 @@ def minimize_jerk(times, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a
 # ----------------------------------------------------------------------------------------
 # many plans on one grid
 # ----------------------------------------------------------------------------------------
+def _local_refs():
+    """What ``sys.getrefcount`` says of an array held by one local variable only (2 up to
+    CPython 3.13; newer interpreters may count the argument differently)."""
+    local = np.empty(1)
+    return sys.getrefcount(local)
+
+
+_LOCAL_REFS = _local_refs()
+
+
 class JerkPlanner:
     """Jerk-optimal plans on one grid, with everything that does not depend on the
     boundary data computed once.
@@ -550,8 +560,8 @@ class JerkPlanner:
         if not _streaming.RECYCLE_MIN <= nbytes <= _streaming.RECYCLE_MAX:
             return np.empty(full)
         spare = self.__dict__.pop("_spare", None)  # atomic: no two calls share it
-        # references: `spare` here and getrefcount's argument; any view adds its own
-        if spare is None or spare.shape != full or sys.getrefcount(spare) > 2:
+        # any view of it alive adds a reference to the count of a bare local
+        if spare is None or spare.shape != full or sys.getrefcount(spare) > _LOCAL_REFS:
             spare = np.empty(full)
         self._spare = spare
         return spare
