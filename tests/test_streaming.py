@@ -74,6 +74,7 @@ def test_kernel_on_one_or_several_threads(rng, small_threshold, monkeypatch, wor
 
 @needs_cc
 @pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="no fork")
+@pytest.mark.filterwarnings("ignore:This process .* is multi-threaded:DeprecationWarning")
 def test_kernel_in_a_forked_child(rng, small_threshold, monkeypatch):
     """The helper threads do not survive fork(): the child must make its own, not
     wait forever on the parent's pool."""
