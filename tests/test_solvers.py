@@ -61,3 +61,15 @@ def test_casadi_reason():
     text = ('.../casadi/core/generic_type.cpp:437: Assertion "is_double()" failed:\n'
             "type mismatch")
     assert casadi_reason(RuntimeError(text)) == "type mismatch"
+
+
+def test_torque_problem_options_too():
+    """The torque NLP is built by its own route (compiled kernels): same error."""
+    import jerkocp as jk
+
+    model = jk.robots.appendix_a()
+    lim = jk.Limits.from_model(model, max_torque=[420, 4900, 675, 400, 100, 9.5])
+    prob = JerkProblem(np.linspace(0.0, 3.0, 6), [0, -0.3, 0.4, 0, 0.3, 0],
+                       [1.2, -1.1, 1.2, 1.5, -0.8, 2.0], robot=model, limits=lim)
+    with pytest.raises(ValueError, match="options given \\(`bogus`\\): No such IPOPT option"):
+        prob.solve(bogus=1)
