@@ -498,7 +498,8 @@ class JerkPlanner:
             which otherwise costs as much as the computation. The results are views
             of it and are overwritten by the next call that passes it. Without it
             the results are new, except that the planner reuses its own previous
-            output of 32 to 256 MiB once the caller holds no view of it any more.
+            output of 32 to 256 MiB once the caller holds no view of it any more
+            (it keeps that one array until its next call or its deletion).
 
         Returns
         -------
