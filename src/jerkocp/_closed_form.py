@@ -140,12 +140,13 @@ class _Projection:
         sol = self._kkt_pinv @ rhs
         return sol, kkt @ sol - rhs
 
-    def solve(self, q1, qn, v1, vn, a1=None, an=None, via_q=None, *, real=False):
-        """Optimal (alpha_1, u) in normalised units for columns of boundary data.
+    def solve(self, q1, qn, v1, vn, a1=None, an=None, via_q=None):
+        """Optimal (alpha_1, u) in real units for columns of boundary data.
 
         Each argument has shape (k,) (k columns: joints, or basis directions).
-        Returns ``alpha1`` (k,) and ``u`` (n-1, k); with ``real`` in real units
-        (``alpha1 / T^2``, ``u / T^3``, scaled through the multipliers: no pass over n).
+        Returns ``alpha1`` (k,) and ``u`` (n-1, k); the system is solved in normalised
+        time and scaled back (``/ T^2``, ``/ T^3``) through the multipliers, so that
+        no extra pass over n is made.
         """
         T = self.T
         v1n, vnn = v1 * T, vn * T
@@ -169,23 +170,19 @@ class _Projection:
                 "the boundary conditions, fixed accelerations and via points over-determine "
                 f"the spline on this grid of {self.t.size} nodes: add nodes to `times`."
             )
-        if real:
-            return a1n / T**2, self.M.T @ (lam / T**3)
-        u = self.M.T @ lam  # (n-1, k)
-        return a1n, u
+        return a1n / T**2, self.M.T @ (lam / T**3)
 
 
-def _integrate(t, q1, v1, a1, u, h=None):
+def _integrate(h, q1, v1, a1, u):
     """Exact integration of the triple integrator with piecewise-constant jerk ``u``.
 
-    All arguments are in real units; ``q1, v1, a1`` are (k,) and ``u`` is (n-1, k);
-    ``h`` is ``np.diff(t)`` when the caller has it.
-    Returns the PPoly coefficients ``c`` (4, n-1, k) in powers of ``t - t_i``
-    (``c = [u/6, alpha_i/2, v_i, q_i]``) and the last node's (q, v, alpha).
+    All arguments are in real units: the steps ``h`` (n-1,), ``q1, v1, a1`` (k,) and
+    ``u`` (n-1, k). Returns the PPoly coefficients ``c`` (4, n-1, k) in powers of
+    ``t - t_i`` (``c = [u/6, alpha_i/2, v_i, q_i]``) and the last node's (q, v, alpha).
     """
-    h = (np.diff(t) if h is None else h)[:, None]
+    h = h[:, None]
     k = u.shape[1]
-    c = np.empty((4, t.size - 1, k))
+    c = np.empty((4, h.shape[0], k))
     jerk6, acc2, vel, pos = c
     np.multiply(u, 1.0 / 6.0, out=jerk6)
     du = u * h  # alpha_{i+1} - alpha_i
@@ -216,8 +213,8 @@ def _integrate(t, q1, v1, a1, u, h=None):
 
 
 def _spline_from_projection(t, proj, a1, u, q1, v1, scalar):
-    """The spline of the optimum from ``proj.solve(..., real=True)``."""
-    c, _ = _integrate(t, q1, v1, a1, u, proj.h)
+    """The spline of the optimum ``(a1, u)`` from ``proj.solve``."""
+    c, _ = _integrate(proj.h, q1, v1, a1, u)
     if scalar:
         c = c[..., 0]
     return ClampedCubicSpline.construct_fast(c, t, True, 0)
@@ -316,7 +313,7 @@ def minimize_jerk(times, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a
     v = jd.values
     proj = _Projection(t, v["a_start"] is not None, v["a_end"] is not None, via_times)
     a1, u = proj.solve(v["q_start"], v["q_end"], v["v_start"], v["v_end"],
-                       v["a_start"], v["a_end"], via_q, real=True)
+                       v["a_start"], v["a_end"], via_q)
     return _spline_from_projection(t, proj, a1, u, v["q_start"], v["v_start"], jd.scalar)
 
 
@@ -376,15 +373,16 @@ class JerkPlanner:
         eye = np.eye(4)
         zero = np.zeros(4)
         # basis directions (q_start, q_end, v_start, v_end), end accelerations zero
-        a1n, u = proj.solve(eye[0], eye[1], eye[2], eye[3],
-                            zero if a1 is not None else None, zero if an is not None else None)
+        a1_basis, u = proj.solve(eye[0], eye[1], eye[2], eye[3],
+                                 zero if a1 is not None else None,
+                                 zero if an is not None else None)
         self._pos, self._vel, self._acc, self._jerk = self._node_matrices(
-            t, proj, a1n, u, eye[0], eye[2])
+            proj, a1_basis, u, eye[0], eye[2])
         self._offset = None
         if a1 is not None or an is not None:
             zero_k = np.zeros(acc.n_dof)
-            a1n, u = proj.solve(zero_k, zero_k, zero_k, zero_k, a1, an)
-            self._offset = self._node_matrices(t, proj, a1n, u, zero_k, zero_k)
+            a1_off, u = proj.solve(zero_k, zero_k, zero_k, zero_k, a1, an)
+            self._offset = self._node_matrices(proj, a1_off, u, zero_k, zero_k)
         # plan(): one matmul from the boundary data to all PPoly coefficients
         self._coef = np.concatenate(
             [self._jerk / 6.0, 0.5 * self._acc[:-1], self._vel[:-1], self._pos[:-1]], axis=0
@@ -401,10 +399,9 @@ class JerkPlanner:
             np.concatenate([self._offset[0], self._offset[2]], axis=0).T)  # (n_dof, 2n)
 
     @staticmethod
-    def _node_matrices(t, proj, a1n, u_n, q1, v1):
+    def _node_matrices(proj, a1, u, q1, v1):
         """Node positions, velocities, accelerations (n, k) and jerks (n-1, k)."""
-        T = proj.T
-        c, last = _integrate(t, q1, v1, a1n / T**2, u_n / T**3, proj.h)
+        c, last = _integrate(proj.h, q1, v1, a1, u)
         pos, vel, acc = (np.vstack([c[3 - j], last[j][None]]) for j in range(3))
         acc[:-1] *= 2.0
         return pos, vel, acc, 6.0 * c[0]
