@@ -8,6 +8,8 @@ import pytest
 
 from jerkocp import _compile
 
+posix = pytest.mark.skipif(not hasattr(os, "getuid"), reason="owners and modes are POSIX's")
+
 
 def test_cache_dir_follows_the_environment(tmp_path, monkeypatch):
     monkeypatch.setenv("JERKOCP_CACHE", str(tmp_path / "c"))
@@ -17,9 +19,8 @@ def test_cache_dir_follows_the_environment(tmp_path, monkeypatch):
     assert _compile.cache_dir() == tmp_path / "x" / "jerkocp"
 
 
+@posix
 def test_unusable_cache_falls_back_to_a_private_temp_dir(tmp_path, monkeypatch):
-    if not hasattr(os, "getuid"):
-        pytest.skip("POSIX only")
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     monkeypatch.setenv("JERKOCP_CACHE", str(blocker / "c"))  # cannot be made, even by root
@@ -30,9 +31,8 @@ def test_unusable_cache_falls_back_to_a_private_temp_dir(tmp_path, monkeypatch):
     assert _compile.cache_dir() == path  # and it is reused
 
 
+@posix
 def test_a_temp_dir_others_can_write_is_not_used(tmp_path, monkeypatch):
-    if not hasattr(os, "getuid"):
-        pytest.skip("POSIX only")
     monkeypatch.setattr(_compile.tempfile, "gettempdir", lambda: str(tmp_path))
     shared = tmp_path / f"jerkocp-cache-{os.getuid()}"
     shared.mkdir()
