@@ -12,9 +12,6 @@ checked densely afterwards, with refinement rounds.
 
 from __future__ import annotations
 
-import functools
-import time
-
 import casadi as ca
 import numpy as np
 
@@ -24,7 +21,7 @@ from ._dynamics import as_inverse_dynamics, inertia_diagonal, robot_joints
 from ._grid import as_array, as_count, as_joint_values, as_margin, as_positive, as_times
 from ._limits import Limits
 from ._solution import Solution
-from ._solvers import SolverSpec, quiet_fds, raise_for_status, solver_errors
+from ._solvers import SolverSpec, solver_errors
 from ._spline import ClampedCubicSpline
 from ._transcription import SplineSymbols
 from .exceptions import InfeasibleError
@@ -389,11 +386,8 @@ class JerkProblem:
         """Limits that no trajectory can meet, named before any solver runs."""
         lim, b = self.limits, self._bound
         T = self.times[-1] - self.times[0]
+        _verify.check_end_velocities(lim, b["v_start"], b["v_end"])
         if lim.max_velocity is not None:
-            for k in ("v_start", "v_end"):
-                j = np.flatnonzero(np.abs(b[k]) > lim.max_velocity * (1 + _verify.RTOL))
-                if j.size:
-                    raise InfeasibleError(f"`{k}` exceeds `max_velocity` on joint index {j[0]}.")
             if self.time_weight is None:
                 need = np.abs(b["q_end"] - b["q_start"]) / T
                 j = np.flatnonzero(need > lim.max_velocity)
@@ -509,42 +503,29 @@ class JerkProblem:
         if not warm_start and self._sym.free_time:
             x0[-1] = 1.0
         p = self._param_values()
-        elapsed = 0.0
-        rounds = 0
-        while True:
-            fn, lbg, ubg = self._solver(spec, instants)
-            t0 = time.perf_counter()
-            with quiet_fds(not verbose), solver_errors(spec):
-                res = fn(x0=x0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=lbg, ubg=ubg)
-            elapsed += time.perf_counter() - t0
-            stats = fn.stats()
-            status = raise_for_status(spec, stats)
-            x = np.asarray(res["x"]).ravel()
-            traj, scale = self._trajectory(x)
-            torque_fn = self._numeric_torque() if self._rnea is not None else None
-            along = (None if torque_fn is None else
-                     functools.partial(_verify.torque_along, torque_fn, traj))
-            check = _verify.peaks(traj, self.limits, self.check_density, torque=along)
-            bad = check.violations()
-            if not bad:
-                break
-            if bad == ["torque"] and rounds < self.max_refinements:
-                over = _verify.torque_excess_instants(along, traj.x, self.check_density,
-                                                      self.limits.max_torque)
-                # back to the reference grid, where the samples live
-                ref = self.times[0] + (over - self.times[0]) / scale
-                extra = np.clip(ref, self.times[0], self.times[-1])
-                instants = np.unique(np.r_[instants, extra])
-                x0 = x
-                rounds += 1
-                continue
-            raise _verify.violation_error(check, bad, rounds, status, stats)
-        jc = traj.jerk_cost
+
+        def build(inst):
+            fn, lbg, ubg = self._solver(spec, inst)
+            return fn, {"p": p, "lbx": self._lbx, "ubx": self._ubx, "lbg": lbg, "ubg": ubg}
+
+        def refine(inst, over, traj):
+            # back to the reference grid, where the samples live
+            t = self.times
+            ref = t[0] + (over - t[0]) * ((t[-1] - t[0]) / (traj.x[-1] - traj.x[0]))
+            return np.unique(np.r_[inst, np.clip(ref, t[0], t[-1])])
+
+        torque_fn = None if self._rnea is None else _verify.numeric_torque(self._rnea)
+        out = _verify.solve_checked(
+            spec, instants, x0, build=build, decode=self._trajectory, refine=refine,
+            limits=self.limits, density=self.check_density, torque_fn=torque_fn,
+            max_refinements=self.max_refinements, verbose=verbose)
+        traj = out.trajectory
         return Solution(
-            trajectory=traj, jerk_cost=jc, objective=float(res["f"]), success=True,
-            status=status, iterations=stats.get("iter_count"), solve_time=elapsed,
-            stats=stats, duration=traj.duration, times=traj.x, check=check,
-            refinements=rounds, method="nlp", solver=spec.name, torque_fn=torque_fn)
+            trajectory=traj, jerk_cost=traj.jerk_cost, objective=float(out.result["f"]),
+            success=True, status=out.status, iterations=out.stats.get("iter_count"),
+            solve_time=out.elapsed, stats=out.stats, duration=traj.duration, times=traj.x,
+            check=out.check, refinements=out.rounds, method="nlp", solver=spec.name,
+            torque_fn=torque_fn)
 
     def _trajectory(self, x):
         S = self._sym
@@ -554,15 +535,6 @@ class JerkProblem:
         t = self.times[0] + scale * (self.times - self.times[0])
         # the solver's node accelerations solve K alpha = B only to its tolerance:
         # rebuild them from the nodes so the trajectory is an exact spline
-        traj = ClampedCubicSpline(t, q[:, 0] if self._scalar else q,
+        return ClampedCubicSpline(t, q[:, 0] if self._scalar else q,
                                   b["v_start"][0] if self._scalar else b["v_start"],
                                   b["v_end"][0] if self._scalar else b["v_end"])
-        return traj, scale
-
-    def _numeric_torque(self):
-        fn = self._rnea
-
-        def tau(q, v, a):
-            return fn.map(q.shape[1])(q, v, a)
-
-        return tau

@@ -11,9 +11,6 @@ torques are enforced at the nodes and at sample instants, then checked densely.
 
 from __future__ import annotations
 
-import functools
-import time
-
 import casadi as ca
 import numpy as np
 
@@ -22,9 +19,8 @@ from ._dynamics import robot_joints
 from ._grid import as_array, as_count, as_joint_values, as_margin, as_positive
 from ._problem import limits_and_dynamics
 from ._solution import Solution
-from ._solvers import SolverSpec, quiet_fds, raise_for_status, solver_errors
+from ._solvers import SolverSpec, solver_errors
 from ._spline import ClampedCubicSpline
-from .exceptions import InfeasibleError
 
 __all__ = ["TimeJerkProblem"]
 
@@ -231,57 +227,36 @@ class TimeJerkProblem:
         qq = self.waypoints[:, 0] if self._scalar else self.waypoints
         v1 = self._v["v_start"][0] if self._scalar else self._v["v_start"]
         vn = self._v["v_end"][0] if self._scalar else self._v["v_end"]
-        torque_fn = None
-        if self._rnea is not None:
-            fn = self._rnea
-
-            def torque_fn(qm, vm, am):
-                return fn.map(qm.shape[1])(qm, vm, am)
-
+        torque_fn = None if self._rnea is None else _verify.numeric_torque(self._rnea)
         t_init = self._t0 + np.r_[0.0, np.cumsum(self._h0)]
         start = ClampedCubicSpline(t_init, self.waypoints, self._v["v_start"], self._v["v_end"])
         x0 = np.r_[self._h0, start.accelerations.ravel(order="F")]
-        lim = self.limits
-        if lim.max_velocity is not None:
-            for k in ("v_start", "v_end"):
-                j = np.flatnonzero(np.abs(self._v[k]) > lim.max_velocity * (1 + _verify.RTOL))
-                if j.size:
-                    raise InfeasibleError(f"`{k}` exceeds `max_velocity` on joint index {j[0]}.")
+        _verify.check_end_velocities(self.limits, self._v["v_start"], self._v["v_end"])
         k = self.torque_samples
         samples = [(i, f) for i in range(n - 1) for f in np.arange(k + 1) / (k + 1)]
-        elapsed, rounds = 0.0, 0
-        # waypoint intervals are long: check at least 2000 instants in all
-        density = max(20, -(-2000 // (n - 1)))
-        while True:
+
+        def build(samples):
             solver, lbg, ubg, lbx, ubx = self._build(spec, samples)
-            t0 = time.perf_counter()
-            with quiet_fds(not verbose), solver_errors(spec):
-                res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            elapsed += time.perf_counter() - t0
-            stats = solver.stats()
-            status = raise_for_status(spec, stats)
-            x = np.asarray(res["x"]).ravel()
-            times = self._t0 + np.r_[0.0, np.cumsum(x[: n - 1])]
-            traj = ClampedCubicSpline(times, qq, v1, vn)
-            along = None
-            if torque_fn is not None:
-                along = functools.partial(_verify.torque_along, torque_fn, traj)
-            check = _verify.peaks(traj, lim, density, torque=along)
-            bad = check.violations()
-            if not bad:
-                break
-            if bad == ["torque"] and rounds < self.max_refinements:
-                over = _verify.torque_excess_instants(along, times, density, lim.max_torque)
-                idx = np.clip(np.searchsorted(times, over, side="right") - 1, 0, n - 2)
-                frac = (over - times[idx]) / np.diff(times)[idx]
-                samples = sorted(set(samples) | set(zip(idx.tolist(), frac.tolist(),
-                                                        strict=True)))
-                x0 = x
-                rounds += 1
-                continue
-            raise _verify.violation_error(check, bad, rounds, status, stats)
-        return Solution(trajectory=traj, jerk_cost=traj.jerk_cost, objective=float(res["f"]),
-                        success=True, status=status, iterations=stats.get("iter_count"),
-                        solve_time=elapsed, stats=stats, duration=traj.duration, times=times,
-                        check=check, refinements=rounds, method="nlp", solver="ipopt",
-                        torque_fn=torque_fn)
+            return solver, {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+
+        def decode(x):
+            return ClampedCubicSpline(self._t0 + np.r_[0.0, np.cumsum(x[: n - 1])], qq, v1, vn)
+
+        def refine(samples, over, traj):
+            times = traj.x  # (interval, fraction) of each instant, where the samples live
+            idx = np.clip(np.searchsorted(times, over, side="right") - 1, 0, n - 2)
+            frac = (over - times[idx]) / np.diff(times)[idx]
+            return sorted(set(samples) | set(zip(idx.tolist(), frac.tolist(), strict=True)))
+
+        out = _verify.solve_checked(
+            spec, samples, x0, build=build, decode=decode, refine=refine, limits=self.limits,
+            # waypoint intervals are long: check at least 2000 instants in all
+            density=max(20, -(-2000 // (n - 1))), torque_fn=torque_fn,
+            max_refinements=self.max_refinements, verbose=verbose)
+        traj = out.trajectory
+        return Solution(trajectory=traj, jerk_cost=traj.jerk_cost,
+                        objective=float(out.result["f"]), success=True, status=out.status,
+                        iterations=out.stats.get("iter_count"), solve_time=out.elapsed,
+                        stats=out.stats, duration=traj.duration, times=traj.x,
+                        check=out.check, refinements=out.rounds, method="nlp",
+                        solver="ipopt", torque_fn=torque_fn)

@@ -6,10 +6,18 @@ more than ``RTOL`` (relative) makes the solve fail.
 
 from __future__ import annotations
 
+import functools
+import time
+from typing import NamedTuple
+
 import numpy as np
 
+from ._solvers import quiet_fds, raise_for_status, solver_errors
+from .exceptions import InfeasibleError, SolverError
+
 __all__ = ["RTOL", "dense_instants", "peaks", "torque_along", "LimitCheck",
-           "torque_excess_instants", "violation_error"]
+           "torque_excess_instants", "violation_error", "numeric_torque",
+           "check_end_velocities", "solve_checked", "Checked"]
 
 #: relative tolerance of every limit check
 RTOL = 1e-6
@@ -133,6 +141,15 @@ def peaks(traj, limits, per_interval=20, torque=None):
     return LimitCheck(peak, lim, ratio)
 
 
+def numeric_torque(rnea):
+    """``tau(q, v, a)`` on (m, N) arrays of N instants from CasADi inverse dynamics."""
+
+    def tau(q, v, a):
+        return rnea.map(q.shape[1])(q, v, a)
+
+    return tau
+
+
 def torque_along(rnea_numeric, traj, instants):
     """Torques (N, m) along ``traj`` at ``instants`` from a numeric inverse dynamics
     ``rnea_numeric(q (m, N), v, a) -> tau (m, N)``."""
@@ -153,10 +170,65 @@ def torque_excess_instants(along, x, per_interval, max_torque):
 
 def violation_error(check, bad, rounds, status, stats):
     """The ``SolverError`` for a result that exceeds the limits named in ``bad``."""
-    from .exceptions import SolverError
-
     return SolverError(
         "the solution violates " + ", ".join(
             f"{k} (peak/limit = {check.ratios[k]:.8g})" for k in bad)
         + (f" after {rounds} refinement rounds" if rounds else ""),
         status=status, stats=stats)
+
+
+def check_end_velocities(limits, v_start, v_end):
+    """Raise ``InfeasibleError`` when an end velocity already exceeds ``max_velocity``."""
+    if limits.max_velocity is None:
+        return
+    for name, v in (("v_start", v_start), ("v_end", v_end)):
+        j = np.flatnonzero(np.abs(v) > limits.max_velocity * (1 + RTOL))
+        if j.size:
+            raise InfeasibleError(f"`{name}` exceeds `max_velocity` on joint index {j[0]}.")
+
+
+class Checked(NamedTuple):
+    """What :func:`solve_checked` returns: the verified trajectory and the last solve."""
+
+    trajectory: object
+    result: dict
+    stats: dict
+    status: str
+    check: LimitCheck
+    rounds: int
+    elapsed: float
+
+
+def solve_checked(spec, samples, x0, *, build, decode, refine, limits, density,
+                  torque_fn, max_refinements, verbose):
+    """Solve, check the result on its analytic extrema and a dense sampling, and while
+    only torque is exceeded (at most ``max_refinements`` times) add the violating
+    instants to the torque samples and solve again from the last result.
+
+    ``build(samples) -> (solver, call arguments but x0)``; ``decode(x) -> trajectory``;
+    ``refine(samples, instants, trajectory) -> samples`` with the dense-check instants
+    (real time) where torque was exceeded. Raises the solver's ``InfeasibleError`` or
+    ``SolverError``, or the ``SolverError`` of :func:`violation_error`.
+    """
+    elapsed, rounds = 0.0, 0
+    while True:
+        solver, args = build(samples)
+        t0 = time.perf_counter()
+        with quiet_fds(not verbose), solver_errors(spec):
+            res = solver(x0=x0, **args)
+        elapsed += time.perf_counter() - t0
+        stats = solver.stats()
+        status = raise_for_status(spec, stats)
+        x = np.asarray(res["x"]).ravel()
+        traj = decode(x)
+        along = None if torque_fn is None else functools.partial(torque_along, torque_fn, traj)
+        check = peaks(traj, limits, density, torque=along)
+        bad = check.violations()
+        if not bad:
+            return Checked(traj, res, stats, status, check, rounds, elapsed)
+        if bad != ["torque"] or rounds >= max_refinements:
+            raise violation_error(check, bad, rounds, status, stats)
+        over = torque_excess_instants(along, traj.x, density, limits.max_torque)
+        samples = refine(samples, over, traj)
+        x0 = x
+        rounds += 1

@@ -91,6 +91,6 @@ def run_demo(out) -> int:
 
 
 def _free_torque(prob, traj, t):
-    from ._verify import torque_along
+    from ._verify import numeric_torque, torque_along
 
-    return torque_along(prob._numeric_torque(), traj, t)
+    return torque_along(numeric_torque(prob._rnea), traj, t)
