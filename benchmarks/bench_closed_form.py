@@ -16,7 +16,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 import jerkocp as jk
-from jerkocp import _streaming
+from jerkocp._native import streaming as _streaming
 from jerkocp.paper import CASE, nelder_mead
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 import jerkocp as jk
-from jerkocp.demo import APPENDIX_MOTION
+from jerkocp.paper.demo import APPENDIX_MOTION
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from _common import fmt_ratio, fmt_time, md_table, timeit  # noqa: E402

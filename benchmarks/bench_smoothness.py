@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 import jerkocp as jk
-from jerkocp.demo import APPENDIX_MOTION
+from jerkocp.paper.demo import APPENDIX_MOTION
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from _common import fmt_ratio, md_table  # noqa: E402

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 import jerkocp as jk
-from jerkocp.demo import APPENDIX_MOTION as M
+from jerkocp.paper.demo import APPENDIX_MOTION as M
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "example-output")
 out.mkdir(parents=True, exist_ok=True)

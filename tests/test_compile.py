@@ -6,7 +6,7 @@ import stat
 
 import pytest
 
-from jerkocp import _compile
+from jerkocp._native import compile as _compile
 
 posix = pytest.mark.skipif(not hasattr(os, "getuid"), reason="owners and modes are POSIX's")
 

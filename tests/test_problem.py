@@ -53,7 +53,7 @@ def test_without_limits_equals_minimize_jerk(rng, method, case):
 def test_linear_quadratic_form_matches_paper_route():
     t = np.linspace(0.0, 2.0, 21)
     prob = JerkProblem(t, Q0, Q1)
-    from jerkocp._linear import quadratic_form
+    from jerkocp.ocp.linear import quadratic_form
 
     G, H, f0 = quadratic_form(prob)
     qs = np.linalg.solve(G, -H)  # eqs. (30)-(31)

@@ -77,7 +77,7 @@ def test_refinement_adds_instants_until_the_dense_check_holds(appendix):
                       torque_samples=0, torque_margin=0.0).solve()
     assert sol.refinements >= 1  # nodes alone were not enough
     # without a margin the guarantee is at the dense-check instants (20 per interval)
-    from jerkocp._verify import dense_instants
+    from jerkocp.ocp.check import dense_instants
 
     ts = dense_instants(sol.trajectory.x, 20)
     assert np.all(np.abs(sol.torque(ts)) <= lim.max_torque * (1 + 1e-6))
@@ -128,7 +128,7 @@ def test_callable_and_function_robots(appendix):
 
 
 def test_without_compiled_kernels_the_sx_path_gives_the_same_plan(appendix, monkeypatch):
-    import jerkocp._torque as torque
+    import jerkocp.ocp.torque as torque
 
     t = np.linspace(0.0, 3.0, 11)
     lim = Limits(max_torque=[420.0, 14000, 2000, 400, 100, 40])

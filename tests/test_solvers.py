@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from jerkocp import JerkProblem, Limits, SolverError, TimeJerkProblem
-from jerkocp._solvers import SolverSpec, casadi_reason, solver_errors
+from jerkocp.ocp.solvers import SolverSpec, casadi_reason, solver_errors
 
 
 @pytest.fixture(scope="module")

@@ -9,8 +9,9 @@ import pickle
 import numpy as np
 import pytest
 
-from jerkocp import JerkPlanner, _streaming
-from jerkocp._compile import compiler
+from jerkocp import JerkPlanner
+from jerkocp._native import streaming as _streaming
+from jerkocp._native.compile import compiler
 
 needs_cc = pytest.mark.skipif(compiler() is None or _streaming._library() is None,
                               reason="no C compiler, or a CPU without AVX2 and FMA")

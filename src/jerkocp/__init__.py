@@ -7,13 +7,15 @@ See ``docs/`` and the paper (Lupu & Negroiu) for the mathematics.
 """
 
 from . import io, laws, paper, plotting, robots
-from ._closed_form import JerkPlanner, minimize_jerk, minimize_jerk_dense
-from ._dynamics import inverse_dynamics
-from ._limits import Limits
-from ._problem import JerkProblem, Solution
+from ._closed_form import minimize_jerk
+from ._planner import JerkPlanner
 from ._spline import ClampedCubicSpline
-from ._time_problem import TimeJerkProblem
+from .dynamics import inverse_dynamics
 from .exceptions import InfeasibleError, JerkOCPError, SolverError
+from .ocp.limits import Limits
+from .ocp.problem import JerkProblem, Solution
+from .ocp.time_problem import TimeJerkProblem
+from .paper.dense import minimize_jerk_dense
 
 __version__ = "0.1.0"
 

@@ -6,7 +6,7 @@ import numpy as np
 from scipy.interpolate import PPoly
 from scipy.linalg import solveh_banded
 
-from ._grid import as_joint_values, as_positions, as_times
+from ._validation import as_joint_values, as_positions, as_times
 
 __all__ = ["ClampedCubicSpline", "stiffness_banded", "rhs", "jerk_of_accelerations"]
 

@@ -53,8 +53,8 @@ def plot_trajectory(traj, limits=None, robot=None, samples_per_interval=20, join
         rows.append((name, unit, vals[:, None] if vals.ndim == 1 else vals))
     m = rows[0][2].shape[1]
     if robot is not None:
-        from ._dynamics import as_inverse_dynamics
-        from ._verify import torque_along
+        from .dynamics import as_inverse_dynamics
+        from .ocp.check import torque_along
 
         fn = as_inverse_dynamics(robot, m)
         tau = torque_along(lambda q, v, a: fn.map(q.shape[1])(q, v, a), traj, t)

@@ -15,16 +15,16 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from . import _verify
-from ._closed_form import _as_via, minimize_jerk
-from ._dynamics import as_inverse_dynamics, inertia_diagonal, robot_joints
-from ._grid import as_array, as_count, as_joint_values, as_margin, as_positive, as_times
-from ._limits import Limits
-from ._solution import Solution
-from ._solvers import SolverSpec, solver_errors
-from ._spline import ClampedCubicSpline
-from ._transcription import SplineSymbols
-from .exceptions import InfeasibleError
+from .._closed_form import _as_via, minimize_jerk
+from .._spline import ClampedCubicSpline
+from .._validation import as_array, as_count, as_joint_values, as_margin, as_positive, as_times
+from ..dynamics import as_inverse_dynamics, inertia_diagonal, robot_joints
+from ..exceptions import InfeasibleError
+from . import check as _verify
+from .limits import Limits
+from .solve import Solution
+from .solvers import SolverSpec, solver_errors
+from .transcription import SplineSymbols
 
 __all__ = ["JerkProblem", "Solution"]
 
@@ -430,7 +430,7 @@ class JerkProblem:
             return hit
         built = None
         if torque_instants is not None:
-            from ._torque import build_torque_nlp
+            from .torque import build_torque_nlp
 
             with solver_errors(spec):
                 built = build_torque_nlp(self, spec, torque_instants)
@@ -484,7 +484,7 @@ class JerkProblem:
             The solver stopped without converging, or its result violates a limit.
         """
         if method == "linear":
-            from ._linear import solve_linear
+            from .linear import solve_linear
 
             return solve_linear(self, options)
         if method != "nlp":

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _verify
-from ._grid import as_array
+from .._validation import as_array
+from . import check as _verify
 
 __all__ = ["Solution"]
 

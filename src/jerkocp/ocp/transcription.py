@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from ._spline import stiffness_banded
+from .._spline import stiffness_banded
 
 __all__ = ["SplineSymbols", "evaluation_matrices"]
 
@@ -20,7 +20,7 @@ __all__ = ["SplineSymbols", "evaluation_matrices"]
 def evaluation_matrices(t, instants, nu):
     """Sparse (N, n) matrices ``Wq, Wa`` with ``d^nu q/dt^nu (instants) = Wq q + Wa alpha``.
 
-    From eqs. (1)-(4) (velocity as corrected in MATH.md); an instant on a node belongs
+    From eqs. (1)-(4) (velocity as corrected in docs/theory.md); an instant on a node belongs
     to the interval on its right, the last node to the last interval.
     """
     instants = np.atleast_1d(np.asarray(instants, dtype=float))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._grid import as_array
+from .._validation import as_array
 
 __all__ = ["Limits"]
 

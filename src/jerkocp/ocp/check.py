@@ -12,8 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._solvers import quiet_fds, raise_for_status, solver_errors
-from .exceptions import InfeasibleError, SolverError
+from ..exceptions import InfeasibleError, SolverError
+from .solvers import quiet_fds, raise_for_status, solver_errors
 
 __all__ = ["RTOL", "dense_instants", "peaks", "torque_along", "LimitCheck",
            "torque_excess_instants", "violation_error", "numeric_torque",

@@ -10,7 +10,7 @@ import sys
 
 import casadi as ca
 
-from .exceptions import InfeasibleError, SolverError
+from ..exceptions import InfeasibleError, SolverError
 
 __all__ = ["SolverSpec", "raise_for_status", "quiet_fds", "solver_errors", "casadi_reason",
            "QP_SOLVERS"]

@@ -14,16 +14,19 @@ Examples
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize
 
+from .._closed_form import minimize_jerk
+from .._spline import ClampedCubicSpline
 from . import laws
-from ._closed_form import jerk_cost_of_nodes, minimize_jerk
-from ._spline import ClampedCubicSpline
+from .dense import jerk_cost_of_nodes
 
 __all__ = ["CASE", "STEPS", "FIG3_STEPS", "grid", "table1", "format_table1", "nelder_mead",
-           "methods", "fig2_data", "fig3_data"]
+           "methods", "fig2_data", "fig3_data", "write_figures"]
 
 #: The paper's test motion (section 7).
 CASE = {"t_start": 0.0, "t_end": 2.0, "q_start": 0.2, "q_end": 0.8, "v_start": 0.0,
@@ -150,3 +153,14 @@ def fig3_data(steps=FIG3_STEPS) -> dict:
     """Fig. 3's curves: the jerk integral of every method against the step."""
     tab = table1(steps)
     return {"steps": tab["steps"], "values": {r["method"]: r["values"] for r in tab["rows"]}}
+
+
+def write_figures(out) -> list:
+    """Write Fig. 2 and Fig. 3 of the paper as PNG and SVG under ``out``."""
+    from .. import plotting
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = plotting.save(plotting.plot_fig2(fig2_data()), out / "fig2")
+    paths += plotting.save(plotting.plot_fig3(fig3_data()), out / "fig3")
+    return paths

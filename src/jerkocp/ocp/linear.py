@@ -22,7 +22,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ._spline import ClampedCubicSpline
+from .._spline import ClampedCubicSpline
 
 __all__ = ["solve_linear", "quadratic_form"]
 
@@ -95,8 +95,8 @@ def quadratic_form(prob):
 
 
 def solve_linear(prob, options):
-    from . import _verify
-    from ._solution import Solution
+    from . import check as _verify
+    from .solve import Solution
 
     if options:
         raise ValueError(f"method='linear' takes no solver options, got {sorted(options)}.")

@@ -14,13 +14,13 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from . import _verify
-from ._dynamics import robot_joints
-from ._grid import as_array, as_count, as_joint_values, as_margin, as_positive
-from ._problem import limits_and_dynamics
-from ._solution import Solution
-from ._solvers import SolverSpec, solver_errors
-from ._spline import ClampedCubicSpline
+from .._spline import ClampedCubicSpline
+from .._validation import as_array, as_count, as_joint_values, as_margin, as_positive
+from ..dynamics import robot_joints
+from . import check as _verify
+from .problem import limits_and_dynamics
+from .solve import Solution
+from .solvers import SolverSpec, solver_errors
 
 __all__ = ["TimeJerkProblem"]
 
@@ -95,7 +95,7 @@ class TimeJerkProblem:
 
     def _initial(self, initial_times, n):
         if initial_times is not None:
-            from ._grid import as_times
+            from .._validation import as_times
 
             t = as_times(initial_times, "initial_times")
             if t.size != n:

@@ -32,8 +32,8 @@ def _progress(msg: str) -> None:
 def run_demo(out) -> int:
     """Table 1, the paper's figures, the paper's motion, and a torque-limited six-axis
     plan of the Appendix A robot, with a plot and a CSV under ``out``."""
-    from . import JerkProblem, Limits, io, minimize_jerk, paper, plotting, robots
-    from ._cli_more import write_figures
+    from .. import JerkProblem, Limits, io, minimize_jerk, paper, plotting, robots
+    from . import write_figures
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -91,6 +91,6 @@ def run_demo(out) -> int:
 
 
 def _free_torque(prob, traj, t):
-    from ._verify import numeric_torque, torque_along
+    from ..ocp.check import numeric_torque, torque_along
 
     return torque_along(numeric_torque(prob._rnea), traj, t)

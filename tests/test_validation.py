@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from jerkocp._grid import as_joint_values, as_positions, as_times
+from jerkocp._validation import as_joint_values, as_positions, as_times
 
 
 def test_times_accepts_lists_and_ints():

@@ -20,7 +20,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ._compile import cache_dir, compile_shared, compiler
+from .._native.compile import cache_dir, compile_shared, compiler
 
 __all__ = ["kernels", "build_torque_nlp"]
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._compile import cache_dir, compile_shared
+from .compile import cache_dir, compile_shared
 
 __all__ = ["affine_rows", "disabled", "STREAM_BYTES", "RECYCLE_MIN", "RECYCLE_MAX"]
 
@@ -43,7 +43,7 @@ STREAM_BYTES = 32 << 20
 #: a planner keeps after its caller has let go of a batch
 RECYCLE_MIN, RECYCLE_MAX = 32 << 20, 256 << 20
 
-_SOURCE = Path(__file__).with_name("_nodes_kernel.c")
+_SOURCE = Path(__file__).with_name("nodes_kernel.c")
 _LOCK = threading.Lock()
 _STATE: dict = {}
 
