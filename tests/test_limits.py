@@ -34,7 +34,9 @@ def test_immutable_and_replace():
     [
         (dict(max_velocity=0.0), ValueError, "`max_velocity` must be positive"),
         (dict(max_velocity=-1.0), ValueError, "`max_velocity` must be positive"),
-        (dict(max_acceleration=np.inf), ValueError, "`max_acceleration`"),
+        (dict(max_acceleration=-np.inf), ValueError, "`max_acceleration` must be positive"),
+        (dict(min_position=np.inf), ValueError, "`min_position` must be finite or -inf"),
+        (dict(max_position=[0.0, -np.inf]), ValueError, "`max_position` must be finite or inf"),
         (dict(max_jerk=[1.0, np.nan]), ValueError, "`max_jerk`"),
         (dict(max_torque="big"), TypeError, "`max_torque`"),
         (dict(max_torque=[[1.0]]), ValueError, "`max_torque`"),

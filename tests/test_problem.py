@@ -160,7 +160,7 @@ def test_iteration_limit_raises_solver_error():
     assert prob.solve().success  # the same problem converges without the cap
 
 
-@pytest.mark.parametrize("solver", ["qpoases", "highs", "proxqp"])
+@pytest.mark.parametrize("solver", ["qpoases", "highs"])
 def test_qp_plugins_agree_with_ipopt(solver):
     lim = Limits(max_velocity=0.4, max_acceleration=1.0)
     prob = JerkProblem(T, Q0, Q1, limits=lim)
@@ -179,7 +179,7 @@ def test_build_once_solve_many():
     ref = JerkProblem(T, Q0, 1.0, limits=Limits(max_velocity=0.5)).solve()
     np.testing.assert_allclose(b.jerk_cost, ref.jerk_cost, rtol=1e-8)
     assert b.jerk_cost > a.jerk_cost
-    assert len(prob._cache) == 1  # one solver built
+    assert b.build_time == 0.0 and ref.build_time == 0.0  # one solver built, shared
     with pytest.raises(ValueError, match="`a_start` was free"):
         prob.set_boundary(a_start=0.0)
 
@@ -224,7 +224,9 @@ def test_extension_hooks_constraint_and_cost():
     import casadi as ca
 
     with pytest.raises(ValueError, match="not this problem's variables"):
-        prob.subject_to(ca.SX.sym("y") + prob.position(0.5), upper=1.0)
+        prob.subject_to(ca.MX.sym("y") + prob.position(0.5), upper=1.0)
+    with pytest.raises(TypeError, match="`expr`"):
+        prob.subject_to(ca.SX.sym("y"), upper=1.0)
     with pytest.raises(ValueError, match="`upper` of shape"):
         prob.subject_to(prob.position([0.1, 0.2]), upper=[1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="`lower` must not exceed"):
@@ -243,8 +245,7 @@ def test_extension_hooks_constraint_and_cost():
         (dict(weights="mass"), ValueError, "`weights`"),
         (dict(weights="inertia"), ValueError, "needs a `robot`"),
         (dict(time_weight=-1.0), ValueError, "`time_weight`"),
-        (dict(torque_samples=-1), ValueError, "`torque_samples`"),
-        (dict(check_density=5), ValueError, "`check_density`"),
+        (dict(torque_samples=1), TypeError, "unexpected keyword argument\\(s\\) \\['tq'\\]"),
         (dict(robot=42), TypeError, "`robot`"),
         (dict(via=[(5.0, 0.5)]), ValueError, "strictly inside"),
     ],
@@ -252,8 +253,30 @@ def test_extension_hooks_constraint_and_cost():
 def test_incorrect_inputs(kwargs, exc, match):
     args = dict(times=T, q_start=Q0, q_end=Q1)
     args.update(kwargs)
+    if "torque_samples" in kwargs:  # an unknown keyword next to a deprecated one
+        args["tq"] = args.pop("torque_samples")
     with pytest.raises(exc, match=match):
         JerkProblem(**args)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(torque_samples=-1), "`torque_samples` must be an integer >= 0"),
+    (dict(check_density=5), "`check_density` must be an integer >= 20"),
+    (dict(max_refinements=1.5), "`max_refinements` must be an integer >= 0"),
+    (dict(torque_margin=0.5), "`torque_margin` must be a scalar in \\[0, 0.5\\)"),
+    (dict(hull_splits=0), "`hull_splits` must be an integer >= 1"),
+])
+def test_bad_solve_settings(kwargs, match):
+    prob = JerkProblem(T, Q0, Q1, limits=Limits(max_velocity=0.5))
+    with pytest.raises(ValueError, match=match):
+        prob.solve(**kwargs)
+
+
+def test_solve_settings_in_the_constructor_are_deprecated_but_work():
+    with pytest.warns(DeprecationWarning, match="pass them to solve\\(\\) instead"):
+        old = JerkProblem(T, Q0, Q1, limits=Limits(max_velocity=0.4), check_density=40)
+    new = JerkProblem(T, Q0, Q1, limits=Limits(max_velocity=0.4)).solve(check_density=40)
+    assert old.solve().jerk_cost == new.jerk_cost
 
 
 def test_solve_arguments():

@@ -73,14 +73,14 @@ def test_ur5_urdf_limits_plus_tighter_torques():
 def test_refinement_adds_instants_until_the_dense_check_holds(appendix):
     t = np.linspace(0.0, 3.0, 31)
     lim = Limits(max_torque=[404.0, 14000, 647, 104, 100, 8.06])
-    sol = JerkProblem(t, APPENDIX_Q0, APPENDIX_Q1, robot=appendix, limits=lim,
-                      torque_samples=0, torque_margin=0.0).solve()
+    sol = JerkProblem(t, APPENDIX_Q0, APPENDIX_Q1, robot=appendix, limits=lim).solve(
+        torque_samples=0, torque_margin=0.0, max_refinements=8)
     assert sol.refinements >= 1  # nodes alone were not enough
-    # without a margin the guarantee is at the dense-check instants (20 per interval)
-    from jerkocp.ocp.check import dense_instants
-
-    ts = dense_instants(sol.trajectory.x, 20)
-    assert np.all(np.abs(sol.torque(ts)) <= lim.max_torque * (1 + 1e-6))
+    # the guarantee holds between the check's own instants too: an independent oracle on
+    # 500 instants per interval (the check uses 67 and polishes the peaks)
+    ts, tau = dense_torque(appendix, sol.trajectory, per_interval=500)
+    assert np.all(np.abs(tau) <= lim.max_torque * (1 + 1e-6))
+    assert np.abs(tau).max(0)[0] / lim.max_torque[0] > 1 - 1e-4  # the limit is active
 
 
 def test_gravity_exceeding_limits_are_infeasible():

@@ -52,13 +52,14 @@ def test_load_names_and_paths(tmp_path):
         jk.robots.load(tmp_path / "missing.urdf")
     with pytest.raises(TypeError):
         jk.robots.load(5)
-    bad = tmp_path / "continuous.urdf"
+    bad = tmp_path / "planar.urdf"
     bad.write_text(
         '<robot name="r"><link name="a"/><link name="b">'
         '<inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" '
-        'izz="1"/></inertial></link><joint name="j" type="continuous"><parent link="a"/>'
+        'izz="1"/></inertial></link><joint name="j" type="planar"><parent link="a"/>'
         '<child link="b"/><axis xyz="0 0 1"/></joint></robot>')
-    with pytest.raises(ValueError, match="revolute and prismatic"):
+    with pytest.raises(ValueError, match="revolute, continuous and prismatic joints only; "
+                                         "unsupported: \\[\\('j', 'JointModelPlanar'\\)\\]"):
         jk.robots.load(bad)
 
 

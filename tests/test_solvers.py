@@ -19,7 +19,6 @@ def problem():
     (dict(solver="qpoases", bogus=1), "`bogus`", "Unknown option: bogus (did you mean"),
     # HiGHS reads its options only when called, and CasADi then dumps the inputs
     (dict(solver="highs", highs={"bogus": 1}), "`highs`", "option type for 'bogus'"),
-    (dict(solver="proxqp", proxqp={"bogus": 1}), "`proxqp`", "'bogus' not recognized"),
 ])
 def test_bad_solver_options_name_themselves(problem, capfd, kwargs, names, reason):
     solver = kwargs.get("solver", "ipopt")
@@ -73,3 +72,10 @@ def test_torque_problem_options_too():
                        [1.2, -1.1, 1.2, 1.5, -0.8, 2.0], robot=model, limits=lim)
     with pytest.raises(ValueError, match="options given \\(`bogus`\\): No such IPOPT option"):
         prob.solve(bogus=1)
+
+
+@pytest.mark.parametrize("name", ["osqp", "daqp", "qrqp", "proxqp"])
+def test_plugins_that_cannot_solve_are_refused(problem, name):
+    with pytest.raises(ValueError, match=f"`solver='{name}'` is not supported: .*'highs', "
+                                         "'qpoases'"):
+        problem.solve(solver=name)

@@ -55,8 +55,7 @@ def test_torque_limits_with_a_robot():
     wp = np.array([[0.0, -1.2, 1.0, -0.5, 0.3, 0.0], [0.8, -0.8, 0.6, -1.0, -0.2, 0.5],
                    [1.5, -0.4, 0.2, -1.5, -0.8, 1.0]])
     lim = Limits(max_torque=[3.0, 150.0, 150.0, 0.3, 0.4, 28.0])
-    sol = TimeJerkProblem(wp, time_weight=50.0, robot=ur5, limits=lim,
-                          torque_samples=3).solve()
+    sol = TimeJerkProblem(wp, time_weight=50.0, robot=ur5, limits=lim).solve(torque_samples=3)
     ts = np.linspace(sol.times[0], sol.times[-1], 801)
     assert np.all(np.abs(sol.torque(ts)) <= lim.max_torque * (1 + 1e-6))
 

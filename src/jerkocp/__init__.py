@@ -6,14 +6,15 @@ acceleration, jerk, position and torque limits as a CasADi/Ipopt NLP.
 See ``docs/`` and the paper (Lupu & Negroiu) for the mathematics.
 """
 
-from . import io, laws, paper, plotting, robots
+from . import dynamics, io, laws, paper, plotting, robots
 from ._closed_form import minimize_jerk
 from ._planner import JerkPlanner
 from ._spline import ClampedCubicSpline
 from .dynamics import inverse_dynamics
 from .exceptions import InfeasibleError, JerkOCPError, SolverError
 from .ocp.limits import Limits
-from .ocp.problem import JerkProblem, Solution
+from .ocp.problem import JerkProblem
+from .ocp.solve import Solution
 from .ocp.time_problem import TimeJerkProblem
 from .paper.dense import minimize_jerk_dense
 
@@ -30,6 +31,7 @@ __all__ = [
     "TimeJerkProblem",
     "inverse_dynamics",
     "robots",
+    "dynamics",
     "io",
     "plotting",
     "laws",

@@ -2,9 +2,15 @@
 
 ``pinocchio.casadi`` is used when it is importable. The PyPI wheel (``pin``) does not
 ship it, so otherwise the recursive Newton-Euler algorithm is written here in CasADi
-from the model's own joint placements, joint axes, inertias and gravity (revolute and
-prismatic joints), in Pinocchio's conventions: spatial motion ``(v, w)`` and force
-``(f, n)`` in each joint's local frame. CasADi then gives exact derivatives.
+from the model's own joint placements, joint axes, inertias and gravity, in
+Pinocchio's conventions: spatial motion ``(v, w)`` and force ``(f, n)`` in each joint's
+local frame. CasADi then gives exact derivatives.
+
+The planner's coordinates are one number per degree of freedom: a joint angle or
+slide. A continuous (unbounded revolute) joint, which Pinocchio stores as
+``(cos, sin)``, is planned as an unbounded angle and converted here, at the dynamics
+boundary (:func:`pinocchio_configuration`). :data:`JOINT_TYPES` is the one list of the
+joint types the planner handles.
 """
 
 from __future__ import annotations
@@ -12,23 +18,83 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["inverse_dynamics", "as_inverse_dynamics", "robot_joints", "inertia_diagonal"]
+__all__ = ["inverse_dynamics", "as_inverse_dynamics", "robot_joints", "inertia_diagonal",
+           "JOINT_TYPES", "joint_coordinates", "pinocchio_configuration", "check_joints",
+           "Dynamics", "torque_along", "torques"]
 
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
+#: Pinocchio joint models the planner handles: ``(kind, axis or None, continuous)``;
+#: ``None`` reads the axis from the joint ("unaligned" joints)
+JOINT_TYPES = {
+    "JointModelRX": ("R", _AXES["X"], False),
+    "JointModelRY": ("R", _AXES["Y"], False),
+    "JointModelRZ": ("R", _AXES["Z"], False),
+    "JointModelRevoluteUnaligned": ("R", None, False),
+    "JointModelRUBX": ("R", _AXES["X"], True),
+    "JointModelRUBY": ("R", _AXES["Y"], True),
+    "JointModelRUBZ": ("R", _AXES["Z"], True),
+    "JointModelRevoluteUnboundedUnaligned": ("R", None, True),
+    "JointModelPX": ("P", _AXES["X"], False),
+    "JointModelPY": ("P", _AXES["Y"], False),
+    "JointModelPZ": ("P", _AXES["Z"], False),
+    "JointModelPrismaticUnaligned": ("P", None, False),
+}
+
 
 def _joint_kind(joint):
-    """('R' | 'P', unit axis) of a supported 1-DoF joint."""
+    """('R' | 'P', unit axis, continuous) of a supported 1-DoF joint."""
     name = joint.shortname()
-    if name in ("JointModelRX", "JointModelRY", "JointModelRZ"):
-        return "R", np.array(_AXES[name[-1]])
-    if name in ("JointModelPX", "JointModelPY", "JointModelPZ"):
-        return "P", np.array(_AXES[name[-1]])
-    if name == "JointModelRevoluteUnaligned":
-        return "R", np.asarray(joint.extract().axis, dtype=float).ravel()
-    if name == "JointModelPrismaticUnaligned":
-        return "P", np.asarray(joint.extract().axis, dtype=float).ravel()
-    raise ValueError(f"joint type {name} is not supported (1-DoF revolute or prismatic only).")
+    if name not in JOINT_TYPES:
+        raise ValueError(f"joint type {name} is not supported (1-DoF revolute, continuous or "
+                         "prismatic joints only).")
+    kind, axis, continuous = JOINT_TYPES[name]
+    if axis is None:
+        axis = np.asarray(joint.extract().axis, dtype=float).ravel()
+    return kind, np.asarray(axis, dtype=float), continuous
+
+
+def check_joints(model, source="`model`"):
+    """Raise ``ValueError`` naming the joints the planner cannot handle."""
+    bad = [(model.names[i], j.shortname()) for i, j in enumerate(model.joints)
+           if i > 0 and j.shortname() not in JOINT_TYPES]
+    if bad:
+        raise ValueError(f"{source}: the planner handles 1-DoF revolute, continuous and "
+                         f"prismatic joints only; unsupported: {bad}.")
+    if model.nv == 0:
+        raise ValueError(f"{source}: the model has no moving joints.")
+    return model
+
+
+def joint_coordinates(model):
+    """For each velocity coordinate: ``(index in Pinocchio's q, continuous)``."""
+    out = [None] * model.nv
+    for joint in list(model.joints)[1:]:
+        _, _, continuous = _joint_kind(joint)
+        out[joint.idx_v] = (joint.idx_q, continuous)
+    return out
+
+
+def pinocchio_configuration(model, q):
+    """Pinocchio's configuration vector (nq,) from the planner's coordinates (nv,), or
+    (N, nq) from (N, nv): a continuous joint's angle becomes its ``(cos, sin)``.
+
+    Examples
+    --------
+    >>> import numpy as np, jerkocp as jk
+    >>> model = jk.robots.load("ur5")
+    >>> jk.dynamics.pinocchio_configuration(model, np.zeros(6)).shape
+    (6,)
+    """
+    q = np.asarray(q, dtype=float)
+    out = np.zeros(q.shape[:-1] + (model.nq,))
+    for k, (iq, continuous) in enumerate(joint_coordinates(model)):
+        if continuous:
+            out[..., iq] = np.cos(q[..., k])
+            out[..., iq + 1] = np.sin(q[..., k])
+        else:
+            out[..., iq] = q[..., k]
+    return out
 
 
 def _rotation(axis, angle):
@@ -51,7 +117,7 @@ def _rnea_expression(model, q, v, a):
     subspace = [None] * njoints
     for i in range(1, njoints):
         joint = model.joints[i]
-        kind, axis = _joint_kind(joint)
+        kind, axis, _ = _joint_kind(joint)
         k = joint.idx_v
         qi, vi, ai = q[k], v[k], a[k]
         M = model.jointPlacements[i]
@@ -116,10 +182,11 @@ def _rnea_expression(model, q, v, a):
 def inverse_dynamics(model) -> ca.Function:
     """``casadi.Function("rnea", [q, v, a], [tau])`` for a ``pinocchio.Model``.
 
-    Equal to ``pinocchio.rnea(model, data, q, v, a)``; CasADi differentiates it
-    exactly. Uses ``pinocchio.casadi`` when available, else the recursive
-    Newton-Euler algorithm built here from the model's placements, axes and
-    inertias (1-DoF revolute and prismatic joints).
+    Equal to ``pinocchio.rnea(model, data, pinocchio_configuration(model, q), v, a)``,
+    with ``q`` one coordinate per degree of freedom (a continuous joint's angle);
+    CasADi differentiates it exactly. Uses ``pinocchio.casadi`` when available, else
+    the recursive Newton-Euler algorithm built here from the model's placements, axes
+    and inertias (1-DoF revolute, continuous and prismatic joints).
 
     Examples
     --------
@@ -134,11 +201,7 @@ def inverse_dynamics(model) -> ca.Function:
     for attr in ("nq", "nv", "joints", "jointPlacements", "inertias", "parents"):
         if not hasattr(model, attr):
             raise TypeError("`model` must be a pinocchio.Model.")
-    if model.nq != model.nv:
-        raise ValueError("`model` has joints with nq != nv (continuous, spherical or "
-                         "floating joints are not supported).")
-    for joint in list(model.joints)[1:]:
-        _joint_kind(joint)
+    check_joints(model)
     q = ca.SX.sym("q", model.nv)
     v = ca.SX.sym("v", model.nv)
     a = ca.SX.sym("a", model.nv)
@@ -156,7 +219,10 @@ def _casadi_pinocchio(model, q, v, a):
         return None
     cmodel = cpin.Model(model)
     cdata = cmodel.createData()
-    return cpin.rnea(cmodel, cdata, q, v, a)
+    parts = []
+    for k, (_, continuous) in enumerate(joint_coordinates(model)):
+        parts += [ca.cos(q[k]), ca.sin(q[k])] if continuous else [q[k]]
+    return cpin.rnea(cmodel, cdata, ca.vertcat(*parts), v, a)
 
 
 def as_inverse_dynamics(robot, m):
@@ -205,3 +271,62 @@ def inertia_diagonal(rnea, q):
     eye = np.eye(m)
     cols = np.asarray(rnea.map(m)(np.tile(q[:, None], m), np.zeros((m, m)), eye))
     return np.diag(cols) - g
+
+
+class Dynamics:
+    """Numeric inverse dynamics ``tau (m, N)`` from ``(q, v, a)`` (m, N) arrays, from a
+    CasADi ``rnea`` function; picklable (it travels as CasADi's serialization)."""
+
+    def __init__(self, rnea):
+        self.rnea = rnea
+        self._maps = {}
+
+    def __call__(self, q, v, a):
+        N = q.shape[1]
+        fn = self._maps.get(N)
+        if fn is None:
+            if len(self._maps) > 16:
+                self._maps.clear()
+            fn = self._maps[N] = self.rnea.map(N)
+        return np.asarray(fn(q, v, a))
+
+    def at(self, q, v, a):
+        """Torques (m,) at one instant."""
+        return self(np.reshape(q, (-1, 1)), np.reshape(v, (-1, 1)), np.reshape(a, (-1, 1)))[:, 0]
+
+    def __getstate__(self):
+        return {"rnea": self.rnea.serialize()}
+
+    def __setstate__(self, state):
+        import casadi as ca
+
+        self.rnea = ca.Function.deserialize(state["rnea"])
+        self._maps = {}
+
+
+def torque_along(dynamics, traj, instants):
+    """Torques (N, m) along ``traj`` at ``instants``."""
+    q, v, a = (np.atleast_2d(traj(instants, k).T) for k in range(3))
+    if traj.c.ndim == 2:
+        q, v, a = q.reshape(1, -1), v.reshape(1, -1), a.reshape(1, -1)
+    return np.asarray(dynamics(q, v, a)).T
+
+
+def torques(robot, trajectory, t):
+    """Joint torques (N, n_dof) of ``robot`` (a ``pinocchio.Model``, a CasADi inverse
+    dynamics or a callable, as for ``JerkProblem``) along ``trajectory`` at times ``t``.
+
+    Examples
+    --------
+    >>> import numpy as np, jerkocp as jk
+    >>> s = jk.minimize_jerk(np.linspace(0, 2, 21), np.zeros(6), np.ones(6))
+    >>> jk.dynamics.torques(jk.robots.load("ur5"), s, [0.0, 1.0]).shape
+    (2, 6)
+    """
+    from ._validation import as_array
+
+    traj_m = 1 if trajectory.c.ndim == 2 else trajectory.c.shape[2]
+    fn = as_inverse_dynamics(robot, traj_m)
+    if fn is None:
+        raise ValueError("`robot` is required.")
+    return torque_along(Dynamics(fn), trajectory, np.atleast_1d(as_array(t, "t")))

@@ -21,9 +21,32 @@ class JerkOCPError(RuntimeError):
         self.status = status
         self.stats = dict(stats or {})
 
+    def __reduce__(self):  # keep the fields through pickling (process pools, Dask)
+        return (_rebuild, (type(self), self.args, self.__dict__))
+
+
+def _rebuild(cls, args, state):
+    obj = cls.__new__(cls)
+    RuntimeError.__init__(obj, *args)
+    obj.__dict__.update(state)
+    return obj
+
 
 class InfeasibleError(JerkOCPError):
-    """The limits (or via points) admit no trajectory on the given grid."""
+    """The limits (or via points) admit no trajectory on the given grid.
+
+    Attributes
+    ----------
+    min_duration : float or None
+        When the duration is what makes a fixed-duration problem infeasible: the
+        shortest duration of the same grid shape (scaled uniformly) that meets the
+        limits. ``None`` when no duration would do, or it was not computed.
+    """
+
+    def __init__(self, message: str, status: str | None = None, stats: dict | None = None,
+                 min_duration: float | None = None):
+        super().__init__(message, status, stats)
+        self.min_duration = min_duration
 
 
 class SolverError(JerkOCPError):

@@ -8,8 +8,6 @@ __all__ = ["plot_trajectory", "plot_fig2", "plot_fig3", "save"]
 
 _QUANT = [("position", "rad", 0), ("velocity", "rad/s", 1), ("acceleration", "rad/s$^2$", 2),
           ("jerk", "rad/s$^3$", 3)]
-_LIMIT = {"velocity": "max_velocity", "acceleration": "max_acceleration", "jerk": "max_jerk",
-          "torque": "max_torque"}
 
 
 def _plt():
@@ -44,38 +42,37 @@ def plot_trajectory(traj, limits=None, robot=None, samples_per_interval=20, join
     -------
     matplotlib.figure.Figure
     """
+    from .ocp.constraints import registered
+
     plt = _plt()
     x = traj.x
     t = np.unique(np.r_[np.linspace(x[0], x[-1], samples_per_interval * (x.size - 1) + 1), x])
-    rows = []
-    for name, unit, nu in _QUANT:
-        vals = traj(t, nu)
-        rows.append((name, unit, vals[:, None] if vals.ndim == 1 else vals))
-    m = rows[0][2].shape[1]
-    if robot is not None:
-        from .dynamics import as_inverse_dynamics
-        from .ocp.check import torque_along
-
-        fn = as_inverse_dynamics(robot, m)
-        tau = torque_along(lambda q, v, a: fn.map(q.shape[1])(q, v, a), traj, t)
-        rows.append(("torque", "N m", tau))
+    m = traj.n_dof
     lim = limits.resolve(m) if limits is not None else None
+    rows = []  # (label, unit, values (N, m), (lower, upper) per joint or None)
+    for kind in registered():  # one row per limit kind, with the kind's label and bounds
+        if kind.order is not None:
+            vals = traj(t, kind.order)
+        elif kind.needs_robot and robot is not None:
+            from .dynamics import torques
+
+            vals = torques(robot, traj, t)
+        else:
+            continue
+        vals = vals[:, None] if vals.ndim == 1 else vals
+        active = None if lim is None else kind.from_limits(lim)
+        bounds = None if active is None else active.real_bounds()
+        unit = kind.unit.replace("^2", "$^2$").replace("^3", "$^3$")
+        rows.append((kind.name, unit, vals, bounds))
     fig, axes = plt.subplots(len(rows), m, sharex=True, squeeze=False,
                              figsize=(3.2 * m + 1.0, 2.0 * len(rows) + 0.8))
     names = joint_names or [f"joint {j + 1}" for j in range(m)]
-    for r, (name, unit, vals) in enumerate(rows):
+    for r, (name, unit, vals, bounds) in enumerate(rows):
         for j in range(m):
             ax = axes[r, j]
             ax.plot(t, vals[:, j], lw=1.2, color="C0")
-            bounds = []
-            if lim is not None:
-                if name == "position":
-                    lo, hi = lim.min_position, lim.max_position
-                    bounds = [(None if lo is None else lo[j], None if hi is None else hi[j])]
-                elif getattr(lim, _LIMIT.get(name, ""), None) is not None:
-                    b = getattr(lim, _LIMIT[name])[j]
-                    bounds = [(-b, b)]
-            for lo, hi in bounds:
+            if bounds is not None:
+                lo, hi = (None if not np.isfinite(b[j]) else float(b[j]) for b in bounds)
                 span = np.ptp(vals[:, j]) or 1.0
                 top = max(vals[:, j].max(), hi if hi is not None else -np.inf) + 0.1 * span
                 bot = min(vals[:, j].min(), lo if lo is not None else np.inf) - 0.1 * span

@@ -1,26 +1,32 @@
-"""Checks of a returned trajectory against its limits: analytic extrema and dense samples.
+"""The check of a returned trajectory: the true peak of every limit kind.
 
-No solution is returned as a success unless it passes these checks: a limit exceeded by
-more than ``RTOL`` (relative) makes the solve fail.
+Velocity, acceleration, jerk and position peaks are found analytically (nodes, the
+interior zero of the acceleration, the interior zeros of the velocity, the constant jerk
+of each interval). Torque is not polynomial in time: it is sampled densely and every
+sampled local peak that matters is polished by a bounded 1-D maximisation (golden
+section, vectorised over all peaks) to 1e-10 s. No solution is returned unless every
+peak is within ``RTOL`` (relative) of its limit.
 """
 
 from __future__ import annotations
 
-import functools
-import time
-from typing import NamedTuple
+import math
 
 import numpy as np
 
-from ..exceptions import InfeasibleError, SolverError
-from .solvers import quiet_fds, raise_for_status, solver_errors
+from ..dynamics import torque_along
+from .constraints import registered
+from .constraints.base import RTOL
 
-__all__ = ["RTOL", "dense_instants", "peaks", "torque_along", "LimitCheck",
-           "torque_excess_instants", "violation_error", "numeric_torque",
-           "check_end_velocities", "solve_checked", "Checked"]
+__all__ = ["RTOL", "dense_instants", "Evaluation", "LimitCheck", "check"]
 
-#: relative tolerance of every limit check
-RTOL = 1e-6
+#: polish the sampled local peaks of |tau_j| that reach this fraction of the limit
+POLISH_FRACTION = 0.9
+#: ... and those of every joint within this fraction of its largest sample
+POLISH_NEAR_MAX = 0.01
+#: the polished instants are located to this accuracy (s)
+POLISH_XTOL = 1e-10
+_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 def dense_instants(t, per_interval):
@@ -31,38 +37,128 @@ def dense_instants(t, per_interval):
     return np.r_[inner, t[-1]]
 
 
-def _interval_extrema_velocity(c, x):
-    """Velocity at the interior stationary point of each interval (where the linear
-    acceleration crosses zero), NaN where there is none. c: (4, n-1, m)."""
-    h = np.diff(x)[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tau = -c[1] / (3.0 * c[0])
-    ok = np.isfinite(tau) & (tau > 0) & (tau < h)
-    tau = np.where(ok, tau, 0.0)
-    v = 3 * c[0] * tau**2 + 2 * c[1] * tau + c[2]
-    return np.where(ok, v, np.nan)
+class Evaluation:
+    """A trajectory's values where the limit kinds look for their peaks."""
 
+    def __init__(self, traj, dynamics=None, density=20):
+        self.traj = traj
+        self.c = traj.c if traj.c.ndim == 3 else traj.c[..., None]
+        self.x = traj.x
+        self.h = np.diff(self.x)[:, None]
+        self.dynamics = dynamics
+        self.density = density
 
-def _interval_extrema_position(c, x):
-    """Positions at the interior roots of the velocity on each interval (NaN if none)."""
-    h = np.diff(x)[:, None]
-    A, B, C = 3 * c[0], 2 * c[1], c[2]
-    out = []
-    with np.errstate(divide="ignore", invalid="ignore"):
-        disc = B * B - 4 * A * C
-        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
-        quad = np.abs(A) > 1e-300
-        for sign in (1.0, -1.0):
-            r = np.where(quad, (-B + sign * sq) / (2 * A), -C / B)
-            ok = np.isfinite(r) & (r > 0) & (r < h)
-            r = np.where(ok, r, 0.0)
-            qv = ((c[0] * r + c[1]) * r + c[2]) * r + c[3]
-            out.append(np.where(ok, qv, np.nan))
-    return np.concatenate(out, axis=0)
+    @property
+    def has_torque(self):
+        return self.dynamics is not None
 
+    def node_values(self, nu):
+        """Values of the ``nu``-th derivative at the nodes (n, m)."""
+        c, h = self.c, self.h
+        fact = (1.0, 1.0, 2.0, 6.0)[nu]
+        start = fact * c[3 - nu]
+        last = sum(c[3 - j][-1] * h[-1] ** (j - nu) * math.perm(j, nu) for j in range(nu, 4))
+        return np.concatenate([start, last[None]], axis=0)
 
-def _nanmax_abs(*arrays):
-    return np.nanmax(np.abs(np.concatenate([np.atleast_2d(a) for a in arrays], axis=0)), axis=0)
+    def jerks(self):
+        return 6.0 * self.c[0]
+
+    def interior_extrema_velocity(self):
+        """Velocity where the (linear) acceleration crosses zero inside an interval (NaN
+        where it does not)."""
+        c, h = self.c, self.h
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = -c[1] / (3.0 * c[0])
+        ok = np.isfinite(tau) & (tau > 0) & (tau < h)
+        tau = np.where(ok, tau, 0.0)
+        v = 3 * c[0] * tau**2 + 2 * c[1] * tau + c[2]
+        return np.where(ok, v, np.nan)
+
+    def interior_extrema_position(self):
+        """Positions at the interior roots of the velocity of each interval (NaN if none)."""
+        c, h = self.c, self.h
+        A, B, C = 3 * c[0], 2 * c[1], c[2]
+        out = []
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            disc = B * B - 4 * A * C
+            sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+            quad = np.abs(A) > 1e-300
+            for sign in (1.0, -1.0):
+                # the numerically stable pair of roots: q = -(B + sign sq) / 2, r = C / q
+                qq = -0.5 * (B + np.where(B >= 0, 1.0, -1.0) * sq)
+                r = np.where(quad, qq / A if sign > 0 else C / qq, -C / B)
+                ok = np.isfinite(r) & (r > 0) & (r < h)
+                r = np.where(ok, r, 0.0)
+                qv = ((c[0] * r + c[1]) * r + c[2]) * r + c[3]
+                out.append(np.where(ok, qv, np.nan))
+        return np.concatenate(out, axis=0)
+
+    # -- torque ----------------------------------------------------------------------
+    def torque(self, instants):
+        return torque_along(self.dynamics, self.traj, np.asarray(instants, dtype=float))
+
+    def torque_peaks(self, limit=None):
+        """``(peak (m,), instants)``: the true maximum of each ``|tau_j|`` and the
+        polished instants of the local peaks that were refined (those within
+        ``POLISH_FRACTION`` of the limit, or near the joint's largest sample)."""
+        x = self.x
+        per = max(self.density, -(-2000 // (x.size - 1)))
+        ts = dense_instants(x, per)
+        tau = np.abs(self.torque(ts))  # (N, m)
+        N, m = tau.shape
+        peak = tau.max(axis=0)
+        lim = np.full(m, np.inf) if limit is None else np.asarray(limit, dtype=float)
+        left = np.r_[-np.inf * np.ones((1, m)), tau[:-1]]
+        right = np.r_[tau[1:], -np.inf * np.ones((1, m))]
+        local = (tau >= left) & (tau >= right)
+        wanted = local & ((tau >= POLISH_FRACTION * lim) | (tau >= (1 - POLISH_NEAR_MAX) * peak))
+        idx, joint = np.nonzero(wanted)
+        self.peak_instants = np.empty(0)
+        if idx.size == 0:
+            return peak, self.peak_instants
+        a = ts[np.maximum(idx - 1, 0)]
+        b = ts[np.minimum(idx + 1, N - 1)]
+        t_best, v_best = self._golden(a, b, joint)
+        for j in range(m):
+            sel = joint == j
+            if np.any(sel):
+                peak[j] = max(peak[j], float(v_best[sel].max()))
+        over = v_best > lim[joint] * (1.0 + RTOL)
+        self.peak_instants = np.unique(t_best[over])
+        return peak, self.peak_instants
+
+    def _golden(self, a, b, joint):
+        """Maximise ``|tau_joint(t)|`` on each bracket ``[a, b]`` at once (golden section);
+        returns the best instants and values found (samples included)."""
+        rows = np.arange(a.size)
+
+        def f(t):
+            return np.abs(self.torque(t))[rows, joint]
+
+        width = float(np.max(b - a))
+        iters = 0 if width <= POLISH_XTOL else int(math.ceil(math.log(POLISH_XTOL / width,
+                                                                        _GOLD)))
+        c = b - _GOLD * (b - a)
+        d = a + _GOLD * (b - a)
+        fc, fd = f(c), f(d)
+        for _ in range(iters):
+            right = fc < fd  # the maximum lies in [c, b]
+            a = np.where(right, c, a)
+            b = np.where(right, b, d)
+            c_new = np.where(right, d, b - _GOLD * (b - a))
+            d_new = np.where(right, a + _GOLD * (b - a), c)
+            fc_new = np.where(right, fd, np.nan)
+            fd_new = np.where(right, np.nan, fc)
+            need = np.where(right, d_new, c_new)
+            fn = f(need)
+            c, d = c_new, d_new
+            fc = np.where(right, fc_new, fn)
+            fd = np.where(right, fn, fd_new)
+        ends_a, ends_b = f(a), f(b)
+        cand_t = np.stack([a, b, c, d])
+        cand_v = np.stack([ends_a, ends_b, fc, fd])
+        best = np.argmax(cand_v, axis=0)
+        return cand_t[best, rows], cand_v[best, rows]
 
 
 class LimitCheck:
@@ -71,15 +167,20 @@ class LimitCheck:
     Attributes
     ----------
     peaks : dict of str -> ndarray (n_dof,)
-        ``max |v|``, ``max |a|``, ``max |j|``, ``max |tau|`` and ``min q`` / ``max q``.
+        ``max |v|``, ``max |a|``, ``max |j|``, ``max |tau|`` (with a robot) and
+        ``min q`` / ``max q``: the true peaks over the whole trajectory.
     limits : dict of str -> ndarray (n_dof,)
+        The limits that were checked (``inf`` on joints without one).
     ratios : dict of str -> float
-        Worst ``peak / limit`` over the joints (position: the worst overshoot relative
-        to the range); 1 means exactly at the limit.
+        Worst ``peak / limit`` over the limited joints (position: ``1 +`` the worst
+        overshoot relative to the range); 1 means exactly at the limit. ``constraints``
+        is ``1 +`` the worst violation of constraints added with ``subject_to``
+        (relative to ``max(1, |bound|)``).
     """
 
     def __init__(self, peaks, limits, ratios):
         self.peaks, self.limits, self.ratios = peaks, limits, ratios
+        self.torque_instants = np.empty(0)
 
     def violations(self, rtol=RTOL):
         """Names of the limits exceeded by more than ``rtol``."""
@@ -90,145 +191,24 @@ class LimitCheck:
         return f"LimitCheck({body})"
 
 
-def peaks(traj, limits, per_interval=20, torque=None):
-    """Check ``traj`` (2-D coefficients) against resolved ``limits``.
-
-    ``torque`` is ``None`` or a callable giving torques (N, m) at instants, evaluated
-    on the dense sampling only. Returns a :class:`LimitCheck`.
-    """
-    c = traj.c if traj.c.ndim == 3 else traj.c[..., None]
-    x = traj.x
-    dense = dense_instants(x, per_interval)
-    vals = traj(dense, 0), traj(dense, 1)
-    q_d, v_d = (v if v.ndim == 2 else v[:, None] for v in vals)
-    q_n = np.vstack([c[3], q_d[-1:]])
-    v_n = np.vstack([c[2], v_d[-1:]])
-    a_n = np.vstack([2 * c[1], 6 * c[0][-1:] * (x[-1] - x[-2]) + 2 * c[1][-1:]])
-    peak = {
-        "velocity": _nanmax_abs(v_n, v_d, _interval_extrema_velocity(c, x)),
-        "acceleration": _nanmax_abs(a_n),
-        "jerk": _nanmax_abs(6 * c[0]),
-    }
-    qx = _interval_extrema_position(c, x)
-    q_all = np.concatenate([q_n, q_d, qx], axis=0)
-    peak["min_position"] = np.nanmin(q_all, axis=0)
-    peak["max_position"] = np.nanmax(q_all, axis=0)
-    lim, ratio = {}, {}
-    for kind, field in (("velocity", "max_velocity"), ("acceleration", "max_acceleration"),
-                        ("jerk", "max_jerk")):
-        bound = getattr(limits, field)
-        if bound is not None:
-            lim[kind] = bound
-            ratio[kind] = float(np.max(peak[kind] / bound))
-    lo, hi = limits.min_position, limits.max_position
-    span = None
-    if lo is not None and hi is not None:
-        span = hi - lo
-    if lo is not None:
-        lim["min_position"] = lo
-        scale = span if span is not None else np.maximum(np.abs(lo), 1.0)
-        ratio["min_position"] = float(1.0 + np.max((lo - peak["min_position"]) / scale))
-    if hi is not None:
-        lim["max_position"] = hi
-        scale = span if span is not None else np.maximum(np.abs(hi), 1.0)
-        ratio["max_position"] = float(1.0 + np.max((peak["max_position"] - hi) / scale))
-    if torque is not None:
-        tau = torque(dense)
-        peak["torque"] = np.max(np.abs(tau), axis=0)
-        if limits.max_torque is not None:
-            lim["torque"] = limits.max_torque
-            ratio["torque"] = float(np.max(peak["torque"] / limits.max_torque))
-    return LimitCheck(peak, lim, ratio)
-
-
-def numeric_torque(rnea):
-    """``tau(q, v, a)`` on (m, N) arrays of N instants from CasADi inverse dynamics."""
-
-    def tau(q, v, a):
-        return rnea.map(q.shape[1])(q, v, a)
-
-    return tau
-
-
-def torque_along(rnea_numeric, traj, instants):
-    """Torques (N, m) along ``traj`` at ``instants`` from a numeric inverse dynamics
-    ``rnea_numeric(q (m, N), v, a) -> tau (m, N)``."""
-    q, v, a = (np.atleast_2d(traj(instants, k).T) for k in range(3))
-    if traj.c.ndim == 2:
-        q, v, a = q.reshape(1, -1), v.reshape(1, -1), a.reshape(1, -1)
-    return np.asarray(rnea_numeric(q, v, a)).T
-
-
-def torque_excess_instants(along, x, per_interval, max_torque):
-    """The dense-check instants (real time) where ``|tau|`` exceeds ``max_torque`` by more
-    than ``RTOL``; ``along(instants) -> tau (N, m)``. Refinement rounds enforce the limit
-    exactly there."""
-    dense = dense_instants(x, per_interval)
-    excess = np.max(np.abs(along(dense)) / max_torque - 1.0, axis=1)
-    return dense[excess > RTOL]
-
-
-def violation_error(check, bad, rounds, status, stats):
-    """The ``SolverError`` for a result that exceeds the limits named in ``bad``."""
-    return SolverError(
-        "the solution violates " + ", ".join(
-            f"{k} (peak/limit = {check.ratios[k]:.8g})" for k in bad)
-        + (f" after {rounds} refinement rounds" if rounds else ""),
-        status=status, stats=stats)
-
-
-def check_end_velocities(limits, v_start, v_end):
-    """Raise ``InfeasibleError`` when an end velocity already exceeds ``max_velocity``."""
-    if limits.max_velocity is None:
-        return
-    for name, v in (("v_start", v_start), ("v_end", v_end)):
-        j = np.flatnonzero(np.abs(v) > limits.max_velocity * (1 + RTOL))
-        if j.size:
-            raise InfeasibleError(f"`{name}` exceeds `max_velocity` on joint index {j[0]}.")
-
-
-class Checked(NamedTuple):
-    """What :func:`solve_checked` returns: the verified trajectory and the last solve."""
-
-    trajectory: object
-    result: dict
-    stats: dict
-    status: str
-    check: LimitCheck
-    rounds: int
-    elapsed: float
-
-
-def solve_checked(spec, samples, x0, *, build, decode, refine, limits, density,
-                  torque_fn, max_refinements, verbose):
-    """Solve, check the result on its analytic extrema and a dense sampling, and while
-    only torque is exceeded (at most ``max_refinements`` times) add the violating
-    instants to the torque samples and solve again from the last result.
-
-    ``build(samples) -> (solver, call arguments but x0)``; ``decode(x) -> trajectory``;
-    ``refine(samples, instants, trajectory) -> samples`` with the dense-check instants
-    (real time) where torque was exceeded. Raises the solver's ``InfeasibleError`` or
-    ``SolverError``, or the ``SolverError`` of :func:`violation_error`.
-    """
-    elapsed, rounds = 0.0, 0
-    while True:
-        solver, args = build(samples)
-        t0 = time.perf_counter()
-        with quiet_fds(not verbose), solver_errors(spec):
-            res = solver(x0=x0, **args)
-        elapsed += time.perf_counter() - t0
-        stats = solver.stats()
-        status = raise_for_status(spec, stats)
-        x = np.asarray(res["x"]).ravel()
-        traj = decode(x)
-        along = None if torque_fn is None else functools.partial(torque_along, torque_fn, traj)
-        check = peaks(traj, limits, density, torque=along)
-        bad = check.violations()
-        if not bad:
-            return Checked(traj, res, stats, status, check, rounds, elapsed)
-        if bad != ["torque"] or rounds >= max_refinements:
-            raise violation_error(check, bad, rounds, status, stats)
-        over = torque_excess_instants(along, traj.x, density, limits.max_torque)
-        samples = refine(samples, over, traj)
-        x0 = x
-        rounds += 1
+def check(traj, kinds, m, dynamics=None, density=20):
+    """Check ``traj`` against the limit kinds ``kinds`` (instances, one per limited
+    kind); peaks of the unlimited kinds are reported too. Returns a :class:`LimitCheck`."""
+    ev = Evaluation(traj, dynamics, density)
+    have = {k.name: k for k in kinds}
+    peaks, limits, ratios = {}, {}, {}
+    for cls in registered():
+        kind = have.get(cls.name)
+        if kind is None:
+            if cls.needs_robot and dynamics is None:
+                continue
+            kind = cls.unlimited(m)
+        found = kind.peaks(ev)
+        for key, (peak, limit, ratio) in found.items():
+            peaks[key] = peak
+            if ratio is not None and np.any(np.isfinite(limit)):
+                limits[key] = limit
+                ratios[key] = ratio
+    out = LimitCheck(peaks, limits, ratios)
+    out.torque_instants = getattr(ev, "peak_instants", np.empty(0))
+    return out

@@ -1,49 +1,33 @@
-"""Constrained jerk-optimal planning: the spline's node values as CasADi decision
-variables, the objective ``sum_j w_j J_j(alpha)`` of eqs. (12) and (25), and limits.
+"""Constrained jerk-optimal planning on a time grid: :class:`JerkProblem`.
 
-The transcription is sparse: interior node positions and node accelerations are the
-variables, ``K alpha = B`` (eqs. 7-10) are linear equalities, constant bounds are passed
-as bounds. Velocity and position limits hold in continuous time through the Bernstein
-(convex-hull) bound of each interval's polynomial, acceleration limits at the nodes are
-exact (it is linear per interval), jerk is constant per interval. Torques (via a
-callable or CasADi function for inverse dynamics) are enforced at sample instants and
-checked densely afterwards, with refinement rounds.
+The spline's node values are CasADi decision variables (the transcription of
+:mod:`jerkocp.ocp.transcription`) with the objective ``sum_j w_j J_j`` of eqs. (12) and
+(25) and the limits of the registered limit kinds. Without torque limits and with a
+fixed duration the problem is a convex QP.
 """
 
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 import numpy as np
 
 from .._closed_form import _as_via, minimize_jerk
 from .._spline import ClampedCubicSpline
-from .._validation import as_array, as_count, as_joint_values, as_margin, as_positive, as_times
-from ..dynamics import as_inverse_dynamics, inertia_diagonal, robot_joints
-from ..exceptions import InfeasibleError
-from . import check as _verify
-from .limits import Limits
-from .solve import Solution
-from .solvers import SolverSpec, solver_errors
-from .transcription import SplineSymbols
+from .._validation import as_array, as_joint_values, as_positive, as_times
+from ..dynamics import inertia_diagonal, robot_joints
+from .check import Evaluation
+from .constraints import Precheck
+from .formulation import Formulation, Scaling, limits_and_dynamics, scale_positions
+from .solve import Solution, SolveSettings, deprecated_settings, solve_checked, split_settings
+from .solvers import SolverSpec
+from .transcription import FIXED, SCALED, locate
 
-__all__ = ["JerkProblem", "Solution"]
-
-
-def limits_and_dynamics(limits, robot, m):
-    """``(limits resolved to m joints, inverse dynamics or None)``, checked together:
-    torque limits need a robot."""
-    if limits is None:
-        limits = Limits()
-    if not isinstance(limits, Limits):
-        raise TypeError("`limits` must be a jerkocp.Limits.")
-    limits = limits.resolve(m)
-    rnea = as_inverse_dynamics(robot, m)
-    if limits.max_torque is not None and rnea is None:
-        raise ValueError("`limits.max_torque` needs a `robot` (inverse dynamics).")
-    return limits, rnea
+__all__ = ["JerkProblem", "Solution", "limits_and_dynamics"]
 
 
-class JerkProblem:
+class JerkProblem(Formulation):
     """Jerk-optimal planning on a time grid with limits, as a CasADi NLP (or QP).
 
     Parameters
@@ -66,18 +50,14 @@ class JerkProblem:
         ``(q_start + q_end) / 2`` (needs ``robot``).
     time_weight : float, optional
         ``k_T``: the duration becomes free (the grid is scaled uniformly) and the
-        objective is ``k_T T + sum_j w_j J_j``. Via times then scale with the grid.
-    torque_samples : int, optional
-        Torque sample instants inside each interval, besides the nodes (default 1).
-    check_density : int, optional
-        Instants per interval of the dense check of the result (default 20, >= 20).
-    max_refinements : int, optional
-        Torque refinement rounds at most (default 4).
-    torque_margin : float, optional
-        Relative back-off of the torque bound at the sample instants (default 1e-4):
-        the torque between samples can exceed its value at the samples by a little,
-        and the margin usually absorbs that, saving a refinement round. The dense
-        check always uses the true limit.
+        objective is ``k_T T + sum_j w_j J_j``, minimised wherever its optimum lies. Via
+        times then scale with the grid.
+
+    Notes
+    -----
+    How the problem is solved (torque samples, the check's density, refinement rounds,
+    the torque margin) is given to :meth:`solve`; passing those to the constructor still
+    works but is deprecated.
 
     Examples
     --------
@@ -88,14 +68,14 @@ class JerkProblem:
     >>> abs(free.jerk_cost / jk.minimize_jerk(t, 0.2, 0.8).jerk_cost - 1) < 1e-8
     True
     >>> sol = jk.JerkProblem(t, 0.2, 0.8, limits=jk.Limits(max_velocity=0.4)).solve()
-    >>> sol.success, bool(sol.check.peaks["velocity"][0] <= 0.4 * (1 + 1e-6))
-    (True, True)
+    >>> bool(sol.check.peaks["velocity"][0] <= 0.4 * (1 + 1e-6))
+    True
     """
 
     def __init__(self, times, q_start, q_end, v_start=0.0, v_end=0.0, *, limits=None,
                  robot=None, a_start=None, a_end=None, via=None, weights=None,
-                 time_weight=None, torque_samples=1, check_density=20, max_refinements=4,
-                 torque_margin=1e-4):
+                 time_weight=None, **deprecated):
+        self._settings = deprecated_settings(deprecated, "JerkProblem")
         t = as_times(times)
         if t.size < 3:
             raise ValueError("`times` must have at least three nodes for the NLP "
@@ -114,27 +94,46 @@ class JerkProblem:
                                  f"boundary data has {m}.")
         self._scalar = jd.scalar and via_q is None and robot_m is None
         self.times = t
-        self.n_dof = m
+        self.n, self.n_dof = t.size, m
+        self.m = m
         self._bound = jd.values
         self._via_times = via_times
         self._via_q = via_q
-        self.limits, self._rnea = limits_and_dynamics(limits, robot, m)
+        self._via_loc = locate(t, via_times) if via_times else (np.zeros(0, int), np.zeros(0))
+        self._check_over_determined()
+        self._init_common(limits, robot, m)
         self.weights = self._weights(weights)
         if time_weight is not None:
             time_weight = as_positive(time_weight, "time_weight")
         self.time_weight = time_weight
-        self.torque_samples = as_count(torque_samples, "torque_samples", 0)
-        self.check_density = as_count(check_density, "check_density", 20)
-        self.max_refinements = as_count(max_refinements, "max_refinements", 0)
-        self.torque_margin = as_margin(torque_margin, "torque_margin")
-        # SX throughout; torque samples get compiled kernels instead (see _torque.py)
-        self._sym = SplineSymbols(t, m, len(via_times), free_time=time_weight is not None)
-        self._user_g = []
-        self._user_f = []
-        self._cache = {}
-        self._build_kinematics()
+        self.timing = FIXED if time_weight is None else SCALED
 
     # ------------------------------------------------------------------ set-up helpers
+    def _check_over_determined(self):
+        """Each fixed end acceleration and each via point takes one of the ``n - 2``
+        interior positions' degrees of freedom; via points closer than 1e-9 of the span
+        (to each other or to an end) are the same condition twice."""
+        b, n = self._bound, self.times.size
+        fixed = [k for k in ("a_start", "a_end") if b[k] is not None]
+        need = len(fixed) + len(self._via_times)
+        if need > n - 2:
+            raise ValueError(
+                f"`times` has {n} nodes, {n - 2} interior: too few for "
+                + " and ".join(filter(None, [
+                    f"the fixed {' and '.join(f'`{k}`' for k in fixed)}" if fixed else "",
+                    f"{len(self._via_times)} via point(s)" if self._via_times else ""]))
+                + f" (one interior node each); give at least {need + 2} nodes.")
+        if self._via_times:
+            t = self.times
+            pts = np.r_[t[0], np.sort(self._via_times), t[-1]]
+            gap = np.diff(pts)
+            j = int(np.argmin(gap))
+            if gap[j] < 1e-9 * (t[-1] - t[0]):
+                raise ValueError(
+                    f"`via` times {pts[j]!r} and {pts[j + 1]!r} are {gap[j]:.3g} s apart: "
+                    "closer than 1e-9 of the span, they are one condition twice (merge them "
+                    "or move them apart).")
+
     def _weights(self, weights):
         m = self.n_dof
         if weights is None:
@@ -154,175 +153,118 @@ class JerkProblem:
             raise ValueError("`weights` must be positive and finite.")
         return np.broadcast_to(w, (m,)).astype(float)
 
-    def _build_kinematics(self):
-        """Equalities and kinematic limits: blocks of (expr (N, m), lower, upper)."""
-        S, lim = self._sym, self.limits
-        s = S.scale
-        free = S.free_time
-        n, m = S.n, S.m
-        eq = [S.spline_relations()]
-        if self._bound["a_start"] is not None:
-            eq.append(S.alpha[0, :] - S.a_start * s**2)
-        if self._bound["a_end"] is not None:
-            eq.append(S.alpha[n - 1, :] - S.a_end * s**2)
-        for k, tau in enumerate(self._via_times):
-            eq.append(S.at([tau], 0) - S.via_q[k])
-        self._equalities = eq
-        blocks = [(e, 0.0, 0.0) for e in eq]
-        lbx = np.full(S.n_x, -np.inf)
-        ubx = np.full(S.n_x, np.inf)
-        if free:
-            lbx[-1], ubx[-1] = 0.05, 20.0  # the grid may shrink or grow 20-fold
-
-        def sym_bound(expr, bound, power):
-            if not free:
-                return [(expr, -bound, bound)]
-            b = ca.DM(bound.reshape(1, -1))
-            scaled = ca.repmat(b, expr.shape[0], 1) * s**power
-            return [(expr - scaled, -np.inf, 0.0), (expr + scaled, 0.0, np.inf)]
-
-        if lim.max_velocity is not None:
-            blocks += sym_bound(S.velocity_control_points(), lim.max_velocity, 1)
-        if lim.max_acceleration is not None:
-            if free:
-                blocks += sym_bound(S.alpha, lim.max_acceleration, 2)
-            else:
-                idx = S.alpha_index().reshape((n, m), order="F")
-                lbx[idx] = -lim.max_acceleration
-                ubx[idx] = lim.max_acceleration
-        if lim.max_jerk is not None:
-            blocks += sym_bound(S.jerks(), lim.max_jerk, 3)
-        lo, hi = lim.min_position, lim.max_position
-        if lo is not None or hi is not None:
-            lo_ = np.full(m, -np.inf) if lo is None else lo
-            hi_ = np.full(m, np.inf) if hi is None else hi
-            idx = S.q_inner_index().reshape((n - 2, m), order="F")
-            lbx[idx], ubx[idx] = lo_, hi_
-            blocks.append((S.position_control_points(), lo_, hi_))
-        self._blocks = blocks
-        self._lbx, self._ubx = lbx, ubx
-
-    def _torque_instants(self):
-        t = self.times
-        k = self.torque_samples
-        frac = np.arange(k + 1) / (k + 1)
-        h = np.diff(t)
-        return np.r_[(t[:-1, None] + h[:, None] * frac).ravel(), t[-1]]
-
-    def _torque_block(self, instants):
-        S = self._sym
-        q, v, a = (S.at(instants, nu) for nu in range(3))
-        fmap = self._rnea.map(len(instants), "serial")
-        tau = fmap(q.T, v.T, a.T).T  # (N, m)
-        b = self.limits.max_torque * (1.0 - self.torque_margin)
-        return (tau, -b, b)
-
     # ------------------------------------------------------------------ public hooks
     @property
     def variables(self):
-        """The decision vector (CasADi SX): ``vec(q_inner), vec(alpha)`` [, scale]."""
-        return self._sym.x
+        """The decision vector (CasADi MX), stage by stage ``(q_k, v_k, a_k, u_k)`` in
+        scaled units (see :mod:`jerkocp.ocp.transcription`)."""
+        return self._base_transcription().w
 
     @property
     def parameters(self):
-        """The parameter vector (CasADi SX): boundary data and via positions."""
-        return self._sym.p
+        """The parameter vector (CasADi MX): the scaling and the objective's weights."""
+        return self._base_transcription().p
+
+    def _hook(self, t, order):
+        tr = self._base_transcription()
+        idx, frac = locate(self.times, self._instants(t))
+        if order == 3:
+            return tr.real(tr.U[:, list(idx)], 3).T
+        q, v, a = tr.states_at(idx, frac)
+        return tr.real((q, v, a)[order], order).T
 
     def position(self, t):
-        """CasADi expression of the positions at grid times ``t``: SX (N, n_dof)."""
-        return self._sym.at(self._instants(t), 0)
+        """CasADi expression of the positions at grid times ``t``: MX (N, n_dof)."""
+        return self._hook(t, 0)
 
     def velocity(self, t):
-        """CasADi expression of the velocities at ``t``: SX (N, n_dof)."""
-        return self._sym.at(self._instants(t), 1)
+        """CasADi expression of the velocities at ``t``: MX (N, n_dof)."""
+        return self._hook(t, 1)
 
     def acceleration(self, t):
-        """CasADi expression of the accelerations at ``t``: SX (N, n_dof)."""
-        return self._sym.at(self._instants(t), 2)
+        """CasADi expression of the accelerations at ``t``: MX (N, n_dof)."""
+        return self._hook(t, 2)
 
     def jerk(self, t):
-        """CasADi expression of the jerk at ``t`` (constant per interval): SX (N, n_dof)."""
-        return self._sym.at(self._instants(t), 3)
+        """CasADi expression of the jerk at ``t`` (constant per interval): MX (N, n_dof)."""
+        return self._hook(t, 3)
 
     def jerk_integrals(self):
-        """CasADi expression of each joint's jerk integral (eq. 12): SX (1, n_dof)."""
-        return self._sym.jerk_integrals()
+        """CasADi expression of each joint's jerk integral (eq. 12): MX (1, n_dof)."""
+        tr = self._base_transcription()
+        r = tr.param("r")
+        return (r**2 * tr.jerk_integrals()).T / (tr.param("T0") * tr.s) ** 5
 
     def torque(self, t):
-        """CasADi expression of the joint torques at ``t``: SX (N, n_dof); needs ``robot``."""
+        """CasADi expression of the joint torques at ``t``: MX (N, n_dof); needs ``robot``."""
         if self._rnea is None:
             raise ValueError("this problem has no `robot`.")
-        return self._torque_block(self._instants(t))[0]
+        tr = self._base_transcription()
+        idx, frac = locate(self.times, self._instants(t))
+        q, v, a = tr.states_at(idx, frac)
+        return self._torque_expression(tr, q, v, a).T
 
     def subject_to(self, expr, lower=-np.inf, upper=np.inf):
         """Add the constraint ``lower <= expr <= upper`` (elementwise) before solving.
 
         ``expr`` is a CasADi expression in :attr:`variables` (for instance from
-        :meth:`position`); ``lower`` and ``upper`` broadcast to its shape.
+        :meth:`position`), in real units; ``lower`` and ``upper`` broadcast to its
+        shape. The returned trajectory is checked against it like a built-in limit.
         """
-        expr = self._as_expr(expr)
+        fn = self._as_user_function(expr)
+        shape = fn.size_out(0)
         bounds = []
         for name, b in (("lower", lower), ("upper", upper)):
             arr = as_array(b, name)
             try:
-                bounds.append(np.broadcast_to(arr, expr.shape))
+                arr = np.broadcast_to(arr, shape)
             except ValueError:
                 raise ValueError(f"`{name}` of shape {arr.shape} does not broadcast to the "
-                                 f"expression's shape {expr.shape}.") from None
+                                 f"expression's shape {shape}.") from None
             if np.any(np.isnan(arr)):
                 raise ValueError(f"`{name}` must not be NaN.")
+            bounds.append(arr.ravel(order="F").copy())
         lo, up = bounds
         if np.any(lo > up):
             raise ValueError("`lower` must not exceed `upper`.")
-        self._user_g.append((expr, lo, up))
-        self._cache.clear()
+        self._user_g.append((fn, lo, up))
 
     def add_cost(self, expr):
-        """Add a scalar CasADi expression to the objective before solving."""
-        expr = self._as_expr(expr)
-        if expr.numel() != 1:
+        """Add a scalar CasADi expression (real units) to the objective before solving."""
+        fn = self._as_user_function(expr)
+        if fn.numel_out(0) != 1:
             raise ValueError("`expr` must be a scalar expression.")
-        self._user_f.append(expr)
-        self._cache.clear()
-
-    def _as_expr(self, expr):
-        kind = self._sym.kind
-        if not isinstance(expr, (ca.SX, ca.MX)):
-            try:
-                return kind(np.asarray(expr, dtype=float))
-            except (TypeError, ValueError, NotImplementedError):
-                raise TypeError("`expr` must be a CasADi expression of this problem's "
-                                "variables (from position(), velocity(), ...).") from None
-        if not isinstance(expr, kind):
-            raise TypeError(f"`expr` must be a casadi.{kind.__name__} expression of this "
-                            "problem's variables.")
-        known = {v.name() for v in ca.symvar(ca.vertcat(self._sym.x, self._sym.p))}
-        foreign = sorted({v.name() for v in ca.symvar(expr)} - known)
-        if foreign:
-            raise ValueError(f"`expr` uses CasADi symbols that are not this problem's "
-                             f"variables or parameters: {foreign[:5]}.")
-        return expr
+        self._user_f.append(fn)
 
     def set_boundary(self, q_start=None, q_end=None, v_start=None, v_end=None,
                      a_start=None, a_end=None, via_positions=None):
         """Change boundary values (and via positions) for the next solve, reusing the
         built solver. Which end accelerations are fixed cannot change."""
-        new = dict(self._bound)
         given = dict(q_start=q_start, q_end=q_end, v_start=v_start, v_end=v_end,
                      a_start=a_start, a_end=a_end)
         for k in ("a_start", "a_end"):
             if given[k] is not None and self._bound[k] is None:
                 raise ValueError(f"`{k}` was free when the problem was built.")
         jd = as_joint_values(self.n_dof, **{k: v for k, v in given.items() if v is not None})
+        vq = None
+        if via_positions is not None:
+            k = len(self._via_times)
+            if k == 0:
+                raise ValueError("`via_positions` given but the problem has no via points.")
+            vq = as_array(via_positions, "via_positions")
+            if vq.ndim == 1 and self.n_dof == 1 and vq.size == k:
+                vq = vq[:, None]
+            if vq.shape not in ((k, self.n_dof),) and not (vq.ndim == 1 and vq.size == k
+                                                           and self.n_dof == 1):
+                raise ValueError(f"`via_positions` must have shape ({k}, {self.n_dof}) for "
+                                 f"{k} via points, got {vq.shape}.")
+            if not np.all(np.isfinite(vq)):
+                raise ValueError("`via_positions` must contain only finite values.")
+        new = dict(self._bound)
         new.update(jd.values)
         self._bound = new
-        if via_positions is not None:
-            vq = as_array(via_positions, "via_positions")
-            vq = np.broadcast_to(vq.reshape(len(self._via_times), -1),
-                                 (len(self._via_times), self.n_dof))
-            if not np.all(np.isfinite(vq)):
-                raise ValueError("`via_positions` must be finite.")
-            self._via_q = vq.astype(float)
+        if vq is not None:
+            self._via_q = vq.reshape(len(self._via_times), self.n_dof).astype(float)
 
     def _instants(self, t):
         tt = np.atleast_1d(as_array(t, "t")).ravel()
@@ -332,123 +274,188 @@ class JerkProblem:
             raise ValueError("`t` must lie within the grid's span.")
         return tt
 
-    # ------------------------------------------------------------------ assembly
-    def _objective(self):
-        S = self._sym
-        f = ca.dot(ca.DM(self.weights), S.jerk_integrals().T)
-        if self.time_weight is not None:
-            f = f + self.time_weight * (self.times[-1] - self.times[0]) * S.scale
-        for e in self._user_f:
-            f = f + e
-        return f
+    # ------------------------------------------------------------------ Formulation hooks
+    def _span(self):
+        return float(self.times[-1] - self.times[0])
 
-    def _assemble(self, torque_instants):
-        blocks = list(self._blocks)
-        if torque_instants is not None:
-            blocks.append(self._torque_block(torque_instants))
-        g, lbg, ubg = [], [], []
-        for expr, lo, hi in blocks:
-            shape = expr.shape
-            g.append(ca.vec(expr))
-            lbg.append(np.broadcast_to(lo, shape).ravel(order="F"))
-            ubg.append(np.broadcast_to(hi, shape).ravel(order="F"))
-        for expr, lo, hi in self._user_g:
-            g.append(ca.vec(expr))
-            lbg.append(np.asarray(lo).ravel(order="F"))
-            ubg.append(np.asarray(hi).ravel(order="F"))
-        return ca.vertcat(*g), np.concatenate(lbg), np.concatenate(ubg)
+    def _d_ref(self):
+        return np.diff(self.times) / self._span()
 
-    def _param_values(self):
+    def _fixed_nodes(self):
+        b, n = self._bound, self.n
+        out = [("q", (0, n - 1)), ("v", (0, n - 1))]
+        if b["a_start"] is not None:
+            out.append(("a", (0,)))
+        if b["a_end"] is not None:
+            out.append(("a", (n - 1,)))
+        return out
+
+    def _fixed_values(self):
+        b, n = self._bound, self.n
+        out = {("q", (0, n - 1)): np.stack([b["q_start"], b["q_end"]]),
+               ("v", (0, n - 1)): np.stack([b["v_start"], b["v_end"]])}
+        if b["a_start"] is not None:
+            out["a", (0,)] = b["a_start"][None]
+        if b["a_end"] is not None:
+            out["a", (n - 1,)] = b["a_end"][None]
+        return out
+
+    def _structure(self):
         b = self._bound
-        zero = np.zeros(self.n_dof)
-        parts = [b["q_start"], b["q_end"], b["v_start"], b["v_end"],
-                 zero if b["a_start"] is None else b["a_start"],
-                 zero if b["a_end"] is None else b["a_end"]]
-        if self._via_q is not None:
-            parts += list(self._via_q)
-        return np.concatenate(parts)
+        return (b["a_start"] is None, b["a_end"] is None, self._via_loc[0].tobytes(),
+                self._via_loc[1].tobytes(), self.time_weight is None)
 
-    def _warm_start(self):
+    def _extra_blocks(self, tr):
+        if self._via_times:
+            q, _, _ = tr.states_at(*self._via_loc)
+            tr.add_block("via", "positions", q, 0)
+
+    def _extra_bounds(self, block, sc):
+        vals = sc.scale(self._via_q, 0).ravel()
+        return vals, vals
+
+    def _objective(self, tr):
+        J = ca.dot(tr.param("wn"), tr.jerk_integrals())
+        if self.timing == SCALED:
+            return J / tr.s**5 + tr.param("kt") * tr.duration()
+        return J
+
+    def _scaling(self, settings):
+        T0 = self._span() if self.timing == FIXED else self._duration_guess()
+        return self._scaling_for(T0)
+
+    def _scaling_for(self, T0):
         b = self._bound
+        pts = [b["q_start"], b["q_end"]] + ([] if self._via_q is None else list(self._via_q))
+        extra = [b["v_start"] * T0, b["v_end"] * T0]
+        extra += [b[k] * T0**2 for k in ("a_start", "a_end") if b[k] is not None]
+        c, r = scale_positions(pts, extra)
+        w = self.weights
+        unit = float(np.sum(w * r**2)) / T0**5  # the objective's natural unit
+        F0 = self._guess_objective(T0)
+        if not (np.isfinite(F0) and F0 > 1e-12 * unit):
+            F0 = unit
+        wn = w * r**2 / (T0**5 * F0)
+        kt = 0.0 if self.time_weight is None else self.time_weight * T0 / F0
+        return Scaling(c, r, T0, wn, kt, 1.0 / F0, F0)
+
+    def _closed_form(self, T):
+        """The unconstrained optimum on the grid scaled to duration ``T`` (or None)."""
+        b = self._bound
+        t = self.times[0] + (self.times - self.times[0]) * (T / self._span())
         via = None
         if self._via_times:
-            via = list(zip(self._via_times, self._via_q, strict=True))
+            vt = [self.times[0] + (tv - self.times[0]) * (T / self._span())
+                  for tv in self._via_times]
+            via = list(zip(vt, self._via_q, strict=True))
         try:
-            s = minimize_jerk(self.times, b["q_start"], b["q_end"], b["v_start"], b["v_end"],
-                              b["a_start"], b["a_end"], via=via)
-            q, a = s.positions, s.accelerations
+            return minimize_jerk(t, b["q_start"], b["q_end"], b["v_start"], b["v_end"],
+                                 b["a_start"], b["a_end"], via=via)
         except ValueError:
-            q = np.linspace(b["q_start"], b["q_end"], self.times.size)
-            a = np.zeros_like(q)
-        return self._sym.pack(q, a, 1.0)
+            return None
 
-    def _precheck(self):
-        """Limits that no trajectory can meet, named before any solver runs."""
-        lim, b = self.limits, self._bound
-        T = self.times[-1] - self.times[0]
-        _verify.check_end_velocities(lim, b["v_start"], b["v_end"])
-        if lim.max_velocity is not None:
-            if self.time_weight is None:
-                need = np.abs(b["q_end"] - b["q_start"]) / T
-                j = np.flatnonzero(need > lim.max_velocity)
-                if j.size:
-                    raise InfeasibleError(
-                        f"`max_velocity` {lim.max_velocity[j[0]]:g} on joint index {j[0]} is below "
-                        f"the average speed {need[j[0]]:g} the motion needs in {T:g} s.")
-        if lim.max_acceleration is not None:
-            for k in ("a_start", "a_end"):
-                if b[k] is not None:
-                    j = np.flatnonzero(np.abs(b[k]) > lim.max_acceleration * (1 + _verify.RTOL))
-                    if j.size:
-                        raise InfeasibleError(f"`{k}` exceeds `max_acceleration` on joint "
-                                              f"{j[0]}.")
-        lo, hi = lim.min_position, lim.max_position
+    def _guess_objective(self, T0):
+        s = self._closed_form(T0)
+        J = np.inf if s is None else float(np.dot(self.weights, np.atleast_1d(s.jerk_cost)))
+        return J + (0.0 if self.time_weight is None else self.time_weight * T0)
+
+    def _duration_guess(self):
+        """A first guess of the optimal duration for ``time_weight``: the minimum of
+        ``k_T T + J(T)`` for the unconstrained optimum (golden section on log T), then
+        lengthened until the guess meets the kinematic limits."""
+        cached = getattr(self, "_tg_cache", None)
+        key = (tuple(np.concatenate([v for v in self._bound.values() if v is not None])),
+               None if self._via_q is None else self._via_q.tobytes())
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        T = self._span()
+
+        def g(logT):
+            return self._guess_objective(math.exp(logT))
+
+        lo, hi = math.log(T) - 12.0, math.log(T) + 12.0
+        gr = (math.sqrt(5) - 1) / 2
+        a, b = lo, hi
+        c, d = b - gr * (b - a), a + gr * (b - a)
+        fc, fd = g(c), g(d)
+        for _ in range(60):
+            if fc < fd:
+                b, d, fd = d, c, fc
+                c = b - gr * (b - a)
+                fc = g(c)
+            else:
+                a, c, fc = c, d, fd
+                d = a + gr * (b - a)
+                fd = g(d)
+        T = math.exp(0.5 * (a + b))
+        T *= self._stretch(T)
+        self._tg_cache = (key, T)
+        return T
+
+    def _stretch(self, T):
+        """Factor by which to lengthen duration ``T`` so that the closed-form optimum
+        meets the velocity, acceleration and jerk limits (1 when it already does)."""
+        s = self._closed_form(T)
+        if s is None:
+            return 1.0
+        ev = Evaluation(s)
+        factor = 1.0
+        for kind in self.kinds:
+            if kind.order in (1, 2, 3):
+                peak, limit, ratio = kind.peaks(ev)[kind.name]
+                if ratio and ratio > 1:
+                    factor = max(factor, ratio ** (1.0 / kind.order))
+        return factor
+
+    def _guess(self, settings, sc):
+        s = self._closed_form(sc.T0)
+        if s is not None:
+            return s
+        t = self.times[0] + (self.times - self.times[0]) * (sc.T0 / self._span())
+        b = self._bound
+        q = np.linspace(b["q_start"], b["q_end"], t.size)
+        return ClampedCubicSpline(t, q, b["v_start"], b["v_end"])
+
+    def _times(self, tr, x, sc):
+        if self.timing == FIXED:
+            return self.times
+        s = float(np.asarray(x)[-1])
+        return self.times[0] + (self.times - self.times[0]) * (sc.T0 * s / self._span())
+
+    def _end_velocities(self):
+        return self._bound["v_start"], self._bound["v_end"]
+
+    def _precheck_context(self):
+        b = self._bound
         points = [("q_start", b["q_start"]), ("q_end", b["q_end"])]
         if self._via_q is not None:
             points += [(f"via[{k}]", q) for k, q in enumerate(self._via_q)]
-        for name, q in points:
-            if (lo is not None and np.any(q < lo)) or (hi is not None and np.any(q > hi)):
-                raise InfeasibleError(f"`{name}` lies outside the position limits.")
-        if lim.max_torque is not None:
-            for end, q, v, a in (("start", b["q_start"], b["v_start"], b["a_start"]),
-                                 ("end", b["q_end"], b["v_end"], b["a_end"])):
-                if a is None:
-                    continue  # the end acceleration is free: no torque is known there
-                tau = np.asarray(self._rnea(q, v, a)).ravel()
-                j = np.flatnonzero(np.abs(tau) > lim.max_torque * (1 + _verify.RTOL))
-                if j.size:
-                    raise InfeasibleError(
-                        f"`max_torque` {lim.max_torque[j[0]]:g} on joint index {j[0]} is below "
-                        f"the torque {abs(tau[j[0]]):g} needed at the {end} "
-                        f"(gravity load and the fixed end acceleration).")
+        ends = [("v_start", b["q_start"], b["v_start"], b["a_start"]),
+                ("v_end", b["q_end"], b["v_end"], b["a_end"])]
+        timed = None
+        if self.time_weight is None:
+            timed = [(self.times[0], "q_start", b["q_start"])]
+            timed += sorted((tv, f"via[{k}]", q) for k, (tv, q) in
+                            enumerate(zip(self._via_times, self._via_q, strict=True))) \
+                if self._via_times else []
+            timed.append((self.times[-1], "q_end", b["q_end"]))
+        return Precheck(points=points, ends=ends, timed=timed)
+
+    def _equality_residuals(self, traj, sc):
+        b = self._bound
+        dev = []
+        x = traj.x
+        for key, t in (("a_start", x[0]), ("a_end", x[-1])):
+            if b[key] is not None:
+                dev.append(np.abs(sc.scale(np.atleast_1d(traj(t, 2)) - b[key], 2)))
+        if self._via_times:
+            tt = x[0] + (np.asarray(self._via_times) - self.times[0]) * (
+                (x[-1] - x[0]) / self._span())
+            vals = np.atleast_2d(traj(tt).T).T.reshape(len(tt), self.n_dof)
+            dev.append(np.abs(sc.scale(vals, 0) - sc.scale(self._via_q, 0)).ravel())
+        return np.concatenate([np.ravel(d) for d in dev]) if dev else np.zeros(0)
 
     # ------------------------------------------------------------------ solving
-    def _solver(self, spec, torque_instants):
-        key = (spec.key, None if torque_instants is None else torque_instants.tobytes())
-        hit = self._cache.get(key)
-        if hit is not None:
-            return hit
-        built = None
-        if torque_instants is not None:
-            from .torque import build_torque_nlp
-
-            with solver_errors(spec):
-                built = build_torque_nlp(self, spec, torque_instants)
-        if built is not None:
-            self._cache[key] = built
-            return built
-        g, lbg, ubg = self._assemble(torque_instants)
-        f = self._objective()
-        S = self._sym
-        qp = (torque_instants is None and self.time_weight is None
-              and ca.is_quadratic(f, S.x) and ca.is_linear(g, S.x))
-        with solver_errors(spec):
-            fn = spec.build({"x": S.x, "p": S.p, "f": f, "g": g}, qp)
-        if len(self._cache) >= 8:  # refinement rounds and option sets: keep a few
-            self._cache.pop(next(iter(self._cache)))
-        self._cache[key] = (fn, lbg, ubg)
-        return fn, lbg, ubg
-
     def solve(self, method="nlp", solver="ipopt", *, warm_start=True, verbose=False,
               **options):
         """Solve the problem.
@@ -456,21 +463,25 @@ class JerkProblem:
         Parameters
         ----------
         method : {"nlp", "linear"}
-            ``"nlp"``: the sparse transcription with every limit, solved by ``solver``.
+            ``"nlp"``: the transcription with every limit, solved by ``solver``.
             ``"linear"``: no limits; the quadratic form ``J(q*)`` of eqs. (25)-(28) is
-            extracted from the CasADi objective by CasADi's derivatives and eqs.
+            extracted from the CasADi problem by CasADi's derivatives and eqs.
             (30)-(31) are solved directly, with via points and fixed end accelerations
             as equality constraints of a KKT system.
         solver : str
             ``"ipopt"`` (default) or, when the problem is a QP (no torque limits, fixed
-            duration), any QP plugin CasADi ships: ``"qpoases"``, ``"osqp"``,
-            ``"highs"``, ``"daqp"``, ``"proxqp"``, ``"qrqp"``.
+            duration), one of CasADi's QP plugins that solve it: ``"qpoases"`` or
+            ``"highs"`` (``"osqp"``, ``"daqp"``, ``"qrqp"`` and ``"proxqp"`` do not solve
+            these QPs and are refused with the reason).
         warm_start : bool
             Start from the closed-form optimum (``minimize_jerk``) of the same data.
         verbose : bool
             Let the solver print (Ipopt's ``print_level`` 5).
         **options
-            Options for the solver, e.g. Ipopt's ``max_iter=50`` or ``tol=1e-10``.
+            Solve settings (``torque_samples``, ``check_density``, ``max_refinements``,
+            ``torque_margin``, ``hull_splits``; see :class:`~jerkocp.ocp.solve.SolveSettings`),
+            then options for the solver, e.g. Ipopt's ``max_iter=50``, ``tol=1e-10`` or
+            ``max_wall_time=5.0``.
 
         Returns
         -------
@@ -483,58 +494,24 @@ class JerkProblem:
         SolverError
             The solver stopped without converging, or its result violates a limit.
         """
+        settings, options = split_settings(
+            self._settings.replace(warm_start=warm_start, verbose=verbose), dict(options))
         if method == "linear":
             from .linear import solve_linear
 
-            return solve_linear(self, options)
+            return solve_linear(self, settings, options)
         if method != "nlp":
             raise ValueError(f"`method` must be 'nlp' or 'linear', got {method!r}.")
         spec = SolverSpec(solver, options, verbose)
-        self._precheck()
-        has_torque = self.limits.max_torque is not None
-        instants = self._torque_instants() if has_torque else None
+        has_torque = any(k.needs_robot for k in self.kinds)
         if has_torque and not spec.nlp:
             raise ValueError(f"`solver={solver!r}` solves QPs; torque limits need "
                              "solver='ipopt'.")
         if self.time_weight is not None and not spec.nlp:
             raise ValueError(f"`solver={solver!r}` solves QPs; a free duration needs "
                              "solver='ipopt'.")
-        x0 = self._warm_start() if warm_start else np.zeros(self._sym.n_x)
-        if not warm_start and self._sym.free_time:
-            x0[-1] = 1.0
-        p = self._param_values()
+        self.precheck()
+        return solve_checked(self, spec, settings)
 
-        def build(inst):
-            fn, lbg, ubg = self._solver(spec, inst)
-            return fn, {"p": p, "lbx": self._lbx, "ubx": self._ubx, "lbg": lbg, "ubg": ubg}
 
-        def refine(inst, over, traj):
-            # back to the reference grid, where the samples live
-            t = self.times
-            ref = t[0] + (over - t[0]) * ((t[-1] - t[0]) / (traj.x[-1] - traj.x[0]))
-            return np.unique(np.r_[inst, np.clip(ref, t[0], t[-1])])
-
-        torque_fn = None if self._rnea is None else _verify.numeric_torque(self._rnea)
-        out = _verify.solve_checked(
-            spec, instants, x0, build=build, decode=self._trajectory, refine=refine,
-            limits=self.limits, density=self.check_density, torque_fn=torque_fn,
-            max_refinements=self.max_refinements, verbose=verbose)
-        traj = out.trajectory
-        return Solution(
-            trajectory=traj, jerk_cost=traj.jerk_cost, objective=float(out.result["f"]),
-            success=True, status=out.status, iterations=out.stats.get("iter_count"),
-            solve_time=out.elapsed, stats=out.stats, duration=traj.duration, times=traj.x,
-            check=out.check, refinements=out.rounds, method="nlp", solver=spec.name,
-            torque_fn=torque_fn)
-
-    def _trajectory(self, x):
-        S = self._sym
-        q_inner, _, scale = S.unpack(x)
-        b = self._bound
-        q = np.vstack([b["q_start"][None], q_inner, b["q_end"][None]])
-        t = self.times[0] + scale * (self.times - self.times[0])
-        # the solver's node accelerations solve K alpha = B only to its tolerance:
-        # rebuild them from the nodes so the trajectory is an exact spline
-        return ClampedCubicSpline(t, q[:, 0] if self._scalar else q,
-                                  b["v_start"][0] if self._scalar else b["v_start"],
-                                  b["v_end"][0] if self._scalar else b["v_end"])
+SolveSettings  # noqa: B018 (re-exported for the docs)

@@ -1,17 +1,105 @@
-"""The result of :meth:`jerkocp.JerkProblem.solve`."""
+"""The solve-check-refine loop every problem class runs, its settings, and the
+:class:`Solution` it returns."""
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import signal
+import threading
+import time
+import warnings
+from dataclasses import dataclass, field
+
 import numpy as np
 
-from .._validation import as_array
-from . import check as _verify
+from .._validation import as_array, as_count, as_margin
+from ..dynamics import torque_along
+from ..exceptions import SolverError
+from .check import RTOL, LimitCheck
+from .solvers import raise_for_status, solver_errors
 
-__all__ = ["Solution"]
+__all__ = ["Solution", "SolveSettings", "solve_checked", "SETTINGS"]
 
 
+@dataclass(frozen=True)
+class SolveSettings:
+    """How a problem is solved (not what it is): the keyword arguments of ``solve``.
+
+    Attributes
+    ----------
+    torque_samples : int
+        Torque sample instants inside each interval, besides the nodes (default 1).
+    check_density : int
+        Dense-check instants per interval (>= 20; at least 2000 in all) from which the
+        torque peaks are polished.
+    max_refinements : int
+        Rounds that add the polished torque-peak instants and solve again (default 4).
+    torque_margin : float
+        Relative back-off of the torque bound at the sample instants (default 1e-4):
+        the torque between samples can exceed its value at the samples by a little, and
+        the margin usually absorbs that, saving a refinement round. The check always
+        uses the true limit.
+    hull_splits : int or None
+        Pieces per interval of the Bernstein bounds of velocity and position (``None``:
+        the problem's default, 1 on a grid, 2 through waypoints).
+    warm_start : bool
+        Start from the closed-form optimum (or the problem's first guess).
+    verbose : bool
+        Let the solver print (Ipopt's ``print_level`` 5).
+    """
+
+    torque_samples: int = 1
+    check_density: int = 20
+    max_refinements: int = 4
+    torque_margin: float = 1e-4
+    hull_splits: int | None = None
+    warm_start: bool = True
+    verbose: bool = False
+
+    def __post_init__(self):
+        as_count(self.torque_samples, "torque_samples", 0)
+        as_count(self.check_density, "check_density", 20)
+        as_count(self.max_refinements, "max_refinements", 0)
+        as_margin(self.torque_margin, "torque_margin")
+        if self.hull_splits is not None:
+            as_count(self.hull_splits, "hull_splits", 1)
+        for name in ("warm_start", "verbose"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise TypeError(f"`{name}` must be True or False.")
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+
+#: the names of the solve settings (accepted by ``solve``, deprecated in constructors)
+SETTINGS = tuple(f.name for f in dataclasses.fields(SolveSettings))
+
+
+def split_settings(base, options):
+    """``(settings, solver options)`` from ``solve``'s keyword arguments."""
+    given = {k: options.pop(k) for k in list(options) if k in SETTINGS}
+    return base.replace(**given) if given else base, options
+
+
+def deprecated_settings(kwargs, cls_name):
+    """Solve settings given to a constructor (the old place): a ``SolveSettings`` and a
+    ``DeprecationWarning``; other unknown keywords raise ``TypeError``."""
+    given = {}
+    for k in list(kwargs):
+        if k in SETTINGS:
+            given[k] = kwargs.pop(k)
+    if kwargs:
+        raise TypeError(f"{cls_name}() got unexpected keyword argument(s) {sorted(kwargs)}.")
+    if given:
+        warnings.warn(f"passing {sorted(given)} to {cls_name}() is deprecated; pass them to "
+                      "solve() instead.", DeprecationWarning, stacklevel=3)
+    return SolveSettings(**given)
+
+
+@dataclass(frozen=True, repr=False)
 class Solution:
-    """The result of :meth:`JerkProblem.solve`.
+    """The result of a solve.
 
     Attributes
     ----------
@@ -21,40 +109,152 @@ class Solution:
         The exact jerk integral of each joint (eq. 12), unweighted.
     objective : float
         The value of the objective: weighted jerk integrals, plus ``time_weight * T``
-        and any added cost terms.
-    success : bool
-        True: the solver converged and every limit holds on the analytic extrema and a
-        dense sampling (relative tolerance ``1e-6``). A solve that fails raises instead.
+        and any added cost terms (the duration for ``time_optimal``).
     status : str
         The solver's return status (e.g. Ipopt's ``Solve_Succeeded``).
     iterations : int or None
     solve_time : float
         Wall time of the solver calls in seconds (all refinement rounds).
+    build_time : float
+        Wall time spent building solvers in this call (0 when every solver came from
+        the cache of built solvers: problems of the same structure share one build).
     stats : dict
         The solver's statistics of the last round.
-    duration : float
-    times : ndarray
-        The node times of the solution (scaled when the duration is free).
     check : LimitCheck
-        Peaks of velocity, acceleration, jerk, position (and torque) against the limits.
+        True peaks of velocity, acceleration, jerk, position (and torque) against the
+        limits.
     refinements : int
         Torque refinement rounds that were needed (0 when the first solve held).
     method, solver : str
+    waypoint_times : ndarray (n_waypoints,) or None
+        When each waypoint is passed (waypoint problems).
+    joint_names : tuple of str or None
+        The robot's joint names, when the problem has a ``pinocchio.Model``.
+    success : bool
+        Always True: a solve that fails, or whose result breaks a limit, raises
+        instead of returning a Solution.
     """
 
-    def __init__(self, **kw):
-        self._torque_fn = kw.pop("torque_fn", None)
-        for k, v in kw.items():
-            setattr(self, k, v)
+    trajectory: object
+    jerk_cost: object
+    objective: float
+    status: str
+    iterations: int | None
+    solve_time: float
+    build_time: float
+    stats: dict
+    check: LimitCheck
+    refinements: int
+    method: str
+    solver: str
+    waypoint_times: np.ndarray | None = None
+    joint_names: tuple | None = None
+    dynamics: object = field(default=None, compare=False)
+    success: bool = True
+
+    @property
+    def duration(self) -> float:
+        """The motion's duration (s)."""
+        return self.trajectory.duration
+
+    @property
+    def times(self) -> np.ndarray:
+        """The node times of the solution (scaled when the duration is free)."""
+        return self.trajectory.x
 
     def torque(self, t):
         """Joint torques (N, n_dof) along the trajectory at times ``t`` (real time)."""
-        if self._torque_fn is None:
+        if self.dynamics is None:
             raise ValueError("this problem has no `robot`: torques are not defined.")
         t = np.atleast_1d(as_array(t, "t"))
-        return _verify.torque_along(self._torque_fn, self.trajectory, t)
+        return torque_along(self.dynamics, self.trajectory, t)
 
     def __repr__(self):
-        return (f"Solution(success={self.success}, status={self.status!r}, "
+        return (f"Solution(status={self.status!r}, duration={self.duration:.6g}, "
                 f"jerk_cost={self.jerk_cost!r}, iterations={self.iterations}, "
                 f"solve_time={self.solve_time:.4g})")
+
+
+@contextlib.contextmanager
+def interrupts_propagate():
+    """Run a solver so that Ctrl-C propagates as ``KeyboardInterrupt``: CasADi turns the
+    interrupt into a solver status (``NonIpopt_Exception_Thrown``, ``User_Requested_Stop``)
+    that would look like a failed solve. On the main thread a SIGINT handler notes the
+    interrupt and stops the solver; the note is raised when the solver returns."""
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    hit = []
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum, frame):
+        hit.append(signum)
+        raise KeyboardInterrupt
+
+    try:
+        signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main interpreter
+        yield lambda: False
+        return
+    try:
+        yield lambda: bool(hit)
+    except BaseException:
+        if hit:  # whatever the solver made of the interrupt
+            raise KeyboardInterrupt from None
+        raise
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if hit:
+        raise KeyboardInterrupt
+
+
+def violation_error(check, bad, rounds, status, stats):
+    """The ``SolverError`` for a result that exceeds the limits named in ``bad``."""
+    return SolverError(
+        "the solution violates " + ", ".join(
+            f"{k} (peak/limit = {check.ratios[k]:.8g})" for k in bad)
+        + (f" after {rounds} refinement rounds" if rounds else ""),
+        status=status, stats=stats)
+
+
+def solve_checked(problem, spec, settings, *, method="nlp"):
+    """Solve ``problem`` (a :class:`~jerkocp.ocp.formulation.Formulation`), check the
+    result's true peaks, and while only torque is exceeded (at most
+    ``settings.max_refinements`` times) add the polished peak instants to the torque
+    samples and solve again from the last result. Returns a :class:`Solution`; raises
+    the solver's ``InfeasibleError`` / ``SolverError``, or a ``SolverError`` naming the
+    exceeded limits."""
+    ref = problem.initial_refinement(settings)
+    x0 = None
+    elapsed = built_time = 0.0
+    rounds = 0
+    while True:
+        t_build = time.perf_counter()
+        built, lock, fresh = problem.built(spec, settings, ref)
+        if fresh:
+            built_time += time.perf_counter() - t_build
+        numbers = problem.numbers(built, settings)
+        if x0 is None:
+            x0 = problem.initial_guess(built, numbers, settings)
+        t0 = time.perf_counter()
+        with lock, interrupts_propagate() as interrupted, solver_errors(spec), spec.quiet():
+            res = built.solver(x0=x0, **numbers.inputs)
+            stats = built.solver.stats()
+        elapsed += time.perf_counter() - t0
+        if interrupted():
+            raise KeyboardInterrupt
+        status = raise_for_status(spec, stats)
+        x = np.asarray(res["x"]).ravel()
+        traj = problem.decode(built, numbers, x)
+        chk = problem.check(built, numbers, x, traj, settings)
+        bad = chk.violations(RTOL)
+        if not bad:
+            return problem.solution(traj, chk, res, stats, status, rounds, elapsed,
+                                    built_time, spec, method, numbers)
+        new = None if rounds >= settings.max_refinements else problem.refine(
+            ref, chk, traj, bad, settings)
+        if new is None:
+            raise violation_error(chk, bad, rounds, status, stats)
+        ref = new
+        x0 = x
+        rounds += 1

@@ -1,5 +1,5 @@
-"""Solver plugins behind :meth:`JerkProblem.solve`: Ipopt and CasADi's QP plugins,
-quiet by default, with their statuses mapped to typed errors."""
+"""Solver plugins: Ipopt and CasADi's QP plugins, quiet by default, their statuses mapped
+to typed errors; one place for Ipopt's options; the bounded cache of built solvers."""
 
 from __future__ import annotations
 
@@ -7,40 +7,53 @@ import contextlib
 import os
 import re
 import sys
+import threading
+from collections import OrderedDict
 
 import casadi as ca
 
 from ..exceptions import InfeasibleError, SolverError
 
-__all__ = ["SolverSpec", "raise_for_status", "quiet_fds", "solver_errors", "casadi_reason",
-           "QP_SOLVERS"]
+__all__ = ["SolverSpec", "raise_for_status", "solver_errors", "casadi_reason", "QP_SOLVERS",
+           "ipopt_options", "BuiltCache", "BUILT", "c_output_silenced"]
 
-#: QP plugins of CasADi, with options that keep them quiet and tight
+#: QP plugins of CasADi that solve this library's QPs (see docs/benchmarks.md), with
+#: options that keep them quiet and tight
 QP_SOLVERS = {
     "qpoases": {"printLevel": "none", "sparse": True},
-    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10,
-                      "max_iter": 100000, "polish": True}},
     "highs": {"highs": {"output_flag": False}},
-    "daqp": {},
-    "proxqp": {"proxqp": {"eps_abs": 1e-10, "max_iter": 100000}},
-    "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
 }
+#: plugins CasADi ships that fail on these problems; refused with the reason
+REFUSED = {
+    "osqp": "it stops at its iteration limit on the limited problems (ADMM: slow "
+            "convergence on this ill-conditioned QP)",
+    "daqp": "it needs a positive definite Hessian; the jerk integral is singular in the "
+            "positions",
+    "qrqp": "it does not converge on the limited problems",
+    "proxqp": "it reports the limited problems primal infeasible (its augmented "
+              "Lagrangian loses the exact spline relations)",
+}
+#: plugins that print on stdout whatever their options say (qpOASES its copyright notice
+#: whenever it makes a problem object, HiGHS the errors of rejected options)
+_BANNERS = {"qpoases", "highs"}
 _IPOPT_OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
-_IPOPT_INFEASIBLE = {"Infeasible_Problem_Detected"}
+_C_OUTPUT = threading.Lock()
 
 
 @contextlib.contextmanager
-def quiet_fds(enabled=True):
-    """Silence standard output and error while solving, at the C level (qpOASES prints
-    a banner) and in Python's streams (CasADi writes there, e.g. the dump of a failing
-    call's inputs, which a notebook or pytest would otherwise show)."""
+def c_output_silenced(enabled=True):
+    """Silence what C code prints on file descriptors 1 and 2, for the solvers that
+    print regardless of their options (:data:`_BANNERS`). One thread at a time holds
+    the swap (a lock), and the descriptors are always restored: the process's stdout
+    and stderr are never left pointing elsewhere. Ipopt and the other plugins are kept
+    quiet by their options and never come here."""
     if not enabled:
         yield
         return
-    sys.stdout.flush()
-    sys.stderr.flush()
-    with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink), \
-            contextlib.redirect_stderr(sink):
+    with _C_OUTPUT:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
         try:
             saved = [os.dup(1), os.dup(2)]
         except OSError:  # no real file descriptors (embedded interpreters)
@@ -50,12 +63,33 @@ def quiet_fds(enabled=True):
         try:
             os.dup2(devnull, 1)
             os.dup2(devnull, 2)
-            yield
+            with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink), \
+                    contextlib.redirect_stderr(sink):  # CasADi's own prints go here
+                yield
         finally:
+            for stream in (sys.stdout, sys.stderr):
+                with contextlib.suppress(Exception):
+                    stream.flush()
             for fd, copy in zip((1, 2), saved, strict=True):
                 os.dup2(copy, fd)
                 os.close(copy)
             os.close(devnull)
+_IPOPT_INFEASIBLE = {"Infeasible_Problem_Detected"}
+
+
+def ipopt_options(spec, qp=False):
+    """Ipopt's options for a build: quiet unless ``verbose``, the caller's options last."""
+    opts = {"print_level": 5 if spec.verbose else 0, "sb": "yes"}
+    if qp:
+        opts.update(hessian_constant="yes", jac_c_constant="yes", jac_d_constant="yes")
+    opts.update(spec.options)
+    return opts
+
+
+def nlpsol_options(spec, qp=False, **extra):
+    """The options of ``casadi.nlpsol`` for Ipopt."""
+    return {"ipopt": ipopt_options(spec, qp), "print_time": spec.verbose,
+            "error_on_fail": False, **extra}
 
 
 _LOCATION = re.compile(r"^\.\.\./casadi/\S+?:\d+:\s*")
@@ -114,6 +148,9 @@ class SolverSpec:
         if not isinstance(name, str):
             raise TypeError("`solver` must be a string.")
         name = name.lower()
+        if name in REFUSED:
+            raise ValueError(f"`solver={name!r}` is not supported: {REFUSED[name]}; "
+                             f"use 'ipopt' or one of {sorted(QP_SOLVERS)}.")
         if name != "ipopt" and name not in QP_SOLVERS:
             raise ValueError(f"`solver` must be 'ipopt' or one of {sorted(QP_SOLVERS)}, "
                              f"got {name!r}.")
@@ -127,21 +164,21 @@ class SolverSpec:
         self.key = (name, repr(sorted(self.options.items())), self.verbose)
 
     def build(self, problem, is_qp):
+        """An ``nlpsol`` (Ipopt) or ``qpsol`` (a QP plugin) for the problem dict."""
         if self.nlp:
-            ipopt = {"print_level": 5 if self.verbose else 0, "sb": "yes"}
-            if is_qp:
-                ipopt.update(hessian_constant="yes", jac_c_constant="yes",
-                             jac_d_constant="yes")
-            ipopt.update(self.options)
-            opts = {"ipopt": ipopt, "print_time": self.verbose, "error_on_fail": False}
-            return ca.nlpsol("jerkocp", "ipopt", problem, opts)
+            return ca.nlpsol("jerkocp", "ipopt", problem, nlpsol_options(self, is_qp))
         if not is_qp:
             raise ValueError(f"`solver={self.name!r}` needs a QP: the objective must be "
                              "quadratic and every constraint linear.")
         opts = _merge(QP_SOLVERS[self.name], self.options)
         opts["error_on_fail"] = False
-        with quiet_fds(not self.verbose):
+        with self.quiet():
             return ca.qpsol("jerkocp", self.name, problem, opts)
+
+    def quiet(self):
+        """A context silencing this plugin's C output, if it needs one (see
+        :func:`c_output_silenced`)."""
+        return c_output_silenced(self.name in _BANNERS and not self.verbose)
 
 
 def raise_for_status(spec, stats):
@@ -158,7 +195,47 @@ def raise_for_status(spec, stats):
         raise SolverError("Ipopt did not converge", status=status_s, stats=stats)
     if stats.get("success", False):
         return status_s
-    if "infeasib" in status_s.lower() or (spec.name == "daqp" and status_s == "-1"):
+    if "infeasib" in status_s.lower():
         raise InfeasibleError("the limits admit no trajectory on this grid",
                               status=status_s, stats=stats)
     raise SolverError(f"{spec.name} did not converge", status=status_s, stats=stats)
+
+
+class BuiltCache:
+    """A bounded, thread-safe cache of built solvers, keyed by problem structure, shared
+    by every problem of the process: problems with the same structure (grid, limit
+    kinds, samples, robot, solver and options) share one build, whatever their numbers.
+    Each entry carries a lock: one CasADi solver is called by one thread at a time."""
+
+    def __init__(self, size=32):
+        self.size = size
+        self._items = OrderedDict()
+        self._lock = threading.Lock()
+        self.builds = 0  # how many entries were built (for tests and benchmarks)
+
+    def get(self, key, build):
+        """The entry for ``key``, built by ``build()`` on a miss; ``(entry, lock, built)``
+        with ``built`` True when this call built it."""
+        with self._lock:
+            hit = self._items.get(key)
+            if hit is not None:
+                self._items.move_to_end(key)
+                return hit[0], hit[1], False
+        entry = build()
+        with self._lock:
+            hit = self._items.get(key)
+            if hit is not None:  # another thread built it meanwhile
+                return hit[0], hit[1], False
+            self._items[key] = (entry, threading.Lock())
+            self.builds += 1
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+            return entry, self._items[key][1], True
+
+    def clear(self):
+        with self._lock:
+            self._items.clear()
+
+
+#: the process's cache of built solvers
+BUILT = BuiltCache()

@@ -1,37 +1,98 @@
-"""Time-jerk optimal planning through given waypoints (Gasparetto and Zanotto's setting).
+"""Timing through given waypoints: :class:`TimeJerkProblem` (Gasparetto and Zanotto's
+setting, ``min k_T T + k_J sum J``) on the shared transcription with free interval
+durations.
 
-Every node is a given waypoint; the interval durations ``h_i`` are the decision
-variables, with the node accelerations. The objective is
-``time_weight * T + jerk_weight * sum_j J_j`` with ``T = sum h_i`` and ``J_j`` the exact
-jerk integral of eq. (12); the spline relations ``K(h) alpha = B(h, q)`` of eqs. (7)-(10)
-are nonlinear equalities, so the problem is an NLP (Ipopt). Limits hold in continuous
-time as in :class:`JerkProblem` (Bernstein bounds, node accelerations, interval jerks);
-torques are enforced at the nodes and at sample instants, then checked densely.
+Between consecutive waypoints the spline has ``subdivisions`` intervals whose inner node
+positions are free: the path between waypoints is the planner's to choose. Limits hold
+in continuous time as in :class:`~jerkocp.JerkProblem`; torques are enforced at sample
+instants and their true peaks checked.
 """
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from .._spline import ClampedCubicSpline
-from .._validation import as_array, as_count, as_joint_values, as_margin, as_positive
+from .._validation import as_array, as_count, as_joint_values, as_positive, as_times
 from ..dynamics import robot_joints
-from . import check as _verify
-from .problem import limits_and_dynamics
-from .solve import Solution
-from .solvers import SolverSpec, solver_errors
+from .check import Evaluation
+from .constraints import Precheck
+from .formulation import Formulation, Scaling, scale_positions
+from .solve import deprecated_settings, solve_checked, split_settings
+from .solvers import SolverSpec
+from .transcription import FREE
 
-__all__ = ["TimeJerkProblem"]
+__all__ = ["TimeJerkProblem", "spline_through"]
 
 
-class TimeJerkProblem:
+def as_waypoints(waypoints, robot):
+    """Validated waypoints ``(q (n, m), scalar)``."""
+    q = as_array(waypoints, "waypoints")
+    if q.ndim not in (1, 2) or q.shape[0] < 2 or (q.ndim == 2 and q.shape[1] == 0):
+        raise ValueError(f"`waypoints` must have shape (n,) or (n, n_dof) with n >= 2, "
+                         f"got {q.shape}.")
+    if not np.all(np.isfinite(q)):
+        raise ValueError("`waypoints` must contain only finite values.")
+    q2 = q[:, None] if q.ndim == 1 else q
+    rm = robot_joints(robot)
+    if rm is not None and rm != q2.shape[1]:
+        raise ValueError(f"`robot` has {rm} joints but `waypoints` has {q2.shape[1]}.")
+    return q2.astype(float), q.ndim == 1
+
+
+def spline_through(t, fixed, q_fixed, v_start, v_end, a_start=None, a_end=None):
+    """The jerk-optimal spline on grid ``t`` through ``q_fixed`` (K, m) at the nodes
+    ``fixed`` (both ends among them), the other nodes free: one sparse KKT solve of
+    ``min alpha^T E alpha`` s.t. ``K alpha = B(q)`` (eqs. 7-13). ``None`` when the
+    conditions over-determine the grid."""
+    n = t.size
+    h = np.diff(t)
+    m = q_fixed.shape[1]
+    D = sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, n))
+    E = (D.T @ sp.diags(1.0 / h) @ D).tocsc()
+    K = sp.diags([np.r_[h / 3, 0] + np.r_[0, h / 3], h / 6, h / 6], [0, 1, -1])
+    fixed = np.asarray(fixed)
+    rows = [sp.hstack([E, K])]  # K alpha - B(q) = K alpha + E q - b_v = 0
+    sel = sp.csr_matrix((np.ones(fixed.size), (np.arange(fixed.size), fixed)),
+                        shape=(fixed.size, 2 * n))
+    rows.append(sel)
+    acc = [(0, a_start), (n - 1, a_end)]
+    acc = [(i, a) for i, a in acc if a is not None]
+    if acc:
+        rows.append(sp.csr_matrix((np.ones(len(acc)), (np.arange(len(acc)),
+                                                       [n + i for i, _ in acc])),
+                                  shape=(len(acc), 2 * n)))
+    C = sp.vstack(rows).tocsc()
+    H = sp.block_diag([sp.csr_matrix((n, n)), 2 * E])
+    kkt = sp.bmat([[H, C.T], [C, None]]).tocsc()
+    try:
+        lu = spla.splu(kkt)
+    except RuntimeError:  # singular: over-determined
+        return None
+    q = np.empty((n, m))
+    for j in range(m):
+        bv = np.zeros(n)  # the velocity terms of B, eq. (10)
+        bv[0], bv[-1] = -v_start[j], v_end[j]
+        rhs = np.r_[np.zeros(2 * n), bv, q_fixed[:, j], [a[j] for _, a in acc]]
+        z = lu.solve(rhs)
+        if not np.all(np.isfinite(z)):
+            return None
+        q[:, j] = z[:n]
+    return ClampedCubicSpline(t, q, v_start, v_end)
+
+
+class TimeJerkProblem(Formulation):
     """Choose the interval durations through fixed waypoints: min ``k_T T + k_J sum J``.
 
     Parameters
     ----------
     waypoints : array_like, shape (n,) or (n, n_dof)
-        The node positions, n >= 2, passed in order.
+        The positions to pass, n >= 2, in order.
     v_start, v_end : float or array_like, optional
         End velocities (default 0).
     time_weight : float
@@ -42,19 +103,14 @@ class TimeJerkProblem:
         Velocity, acceleration, jerk, position and (with ``robot``) torque limits.
     robot : pinocchio.Model, casadi.Function or callable, optional
         Inverse dynamics for torque limits.
+    a_start, a_end : float or array_like, optional
+        Fixed end accelerations (``None``, the default: free).
+    subdivisions : int, optional
+        Spline intervals between consecutive waypoints (default 1: every node is a
+        waypoint); their inner node positions are free.
     initial_times : array_like, shape (n,), optional
-        Strictly increasing node times to start from (and whose first entry is kept);
-        by default one second per interval, or the time the velocity limit needs.
-    torque_samples : int, optional
-        Torque sample instants inside each interval, besides the nodes (default 1).
-    hull_splits : int, optional
-        Pieces per interval for the Bernstein bounds of velocity and position (default
-        8). Waypoint intervals are long, and one piece bounds the curve loosely (by
-        ``|jerk| h^2 / 8`` for velocity); k pieces tighten that k^2-fold.
-    torque_margin, max_refinements : optional
-        As for :class:`JerkProblem`: the relative back-off of the torque bound at the
-        samples (1e-4), and the rounds that add the dense-check instants where a torque
-        limit is exceeded (4).
+        Strictly increasing waypoint times to start from (and whose first entry is kept);
+        by default a guess from the limits and the price of time.
 
     Examples
     --------
@@ -64,199 +120,200 @@ class TimeJerkProblem:
     2.5251
     """
 
+    timing = FREE
+    lazy_hull = True
+
     def __init__(self, waypoints, v_start=0.0, v_end=0.0, *, time_weight, jerk_weight=1.0,
-                 limits=None, robot=None, initial_times=None, torque_samples=1,
-                 hull_splits=8, torque_margin=1e-4, max_refinements=4):
-        q = as_array(waypoints, "waypoints")
-        if q.ndim not in (1, 2) or q.shape[0] < 2 or (q.ndim == 2 and q.shape[1] == 0):
-            raise ValueError(f"`waypoints` must have shape (n,) or (n, n_dof) with n >= 2, "
-                             f"got {q.shape}.")
-        if not np.all(np.isfinite(q)):
-            raise ValueError("`waypoints` must contain only finite values.")
-        self._scalar = q.ndim == 1
-        q2 = q[:, None] if q.ndim == 1 else q
-        n, m = q2.shape
-        rm = robot_joints(robot)
-        if rm is not None and rm != m:
-            raise ValueError(f"`robot` has {rm} joints but `waypoints` has {m}.")
-        jd = as_joint_values(m, "`waypoints`", v_start=v_start, v_end=v_end)
+                 limits=None, robot=None, a_start=None, a_end=None, subdivisions=1,
+                 initial_times=None, **deprecated):
+        self._settings = deprecated_settings(deprecated, type(self).__name__)
+        q2, self._scalar = as_waypoints(waypoints, robot)
+        nw, m = q2.shape
+        jd = as_joint_values(m, "`waypoints`", v_start=v_start, v_end=v_end,
+                             a_start=a_start, a_end=a_end)
         self.waypoints = q2
-        self.n_dof = m
+        self.n_dof = self.m = m
         self._v = jd.values
-        self.time_weight = as_positive(time_weight, "time_weight")
+        self.subdivisions = as_count(subdivisions, "subdivisions", 1)
+        self.n = (nw - 1) * self.subdivisions + 1
+        self.time_weight = None if time_weight is None else as_positive(time_weight,
+                                                                         "time_weight")
         self.jerk_weight = as_positive(jerk_weight, "jerk_weight")
-        self.limits, self._rnea = limits_and_dynamics(limits, robot, m)
-        self.torque_samples = as_count(torque_samples, "torque_samples", 0)
-        self.hull_splits = as_count(hull_splits, "hull_splits", 1)
-        self.max_refinements = as_count(max_refinements, "max_refinements", 0)
-        self.torque_margin = as_margin(torque_margin, "torque_margin")
-        self._t0, self._h0 = self._initial(initial_times, n)
-        self._solver_cache = {}
+        self._init_common(limits, robot, m)
+        self._t0, self._h0 = self._initial(initial_times, nw)
+        fixed_acc = sum(self._v[k] is not None for k in ("a_start", "a_end"))
+        free = (nw - 1) + (self.n - nw)
+        if fixed_acc > free:
+            raise ValueError(f"{nw} waypoints with `subdivisions={self.subdivisions}` leave "
+                             f"{free} free variables for {fixed_acc} fixed end accelerations; "
+                             "raise `subdivisions`.")
+        self._guess_cache = None
 
-    def _initial(self, initial_times, n):
+    @property
+    def default_hull_splits(self):
+        return max(1, math.ceil(4 / self.subdivisions))
+
+    def _initial(self, initial_times, nw):
         if initial_times is not None:
-            from .._validation import as_times
-
             t = as_times(initial_times, "initial_times")
-            if t.size != n:
-                raise ValueError(f"`initial_times` has {t.size} entries for {n} waypoints.")
+            if t.size != nw:
+                raise ValueError(f"`initial_times` has {t.size} entries for {nw} waypoints.")
             return float(t[0]), np.diff(t)
-        dq = np.abs(np.diff(self.waypoints, axis=0)).max(axis=1)
-        vmax = self.limits.max_velocity
-        need = dq / (vmax.min() if vmax is not None else 1.0)
-        return 0.0, np.maximum(1.0, 1.5 * need)
+        return 0.0, None
 
-    def _build(self, spec, samples):
-        key = (spec.key, tuple(samples))
-        if key in self._solver_cache:
-            return self._solver_cache[key]
-        q = ca.DM(self.waypoints)
-        n, m = self.waypoints.shape
-        h = ca.SX.sym("h", n - 1)
-        alpha = ca.SX.sym("alpha", n, m)
-        x = ca.vertcat(h, ca.vec(alpha))
-        hh = ca.repmat(h, 1, m)  # (n-1, m)
-        dq = q[1:, :] - q[:-1, :]
-        a0, a1 = alpha[:-1, :], alpha[1:, :]
-        slope = dq / hh
-        v_s = slope - hh * (2 * a0 + a1) / 6  # velocity at interval starts, eq. (2)
-        v_e = slope + hh * (a0 + 2 * a1) / 6  # ... and at interval ends
-        v1 = ca.DM(self._v["v_start"]).T
-        vn = ca.DM(self._v["v_end"]).T
-        # velocity continuity and the end velocities: eqs. (5)-(6)
-        g = [v_s[0, :] - v1, v_e[n - 2, :] - vn]
-        if n > 2:
-            g.append(v_e[:-1, :] - v_s[1:, :])
-        blocks = [(ca.vertcat(*g), 0.0, 0.0)]
-        lim = self.limits
-        if lim.max_velocity is not None:
-            b = lim.max_velocity
-            blocks.append((self._hull_points(q, h, alpha, "v"), -b, b))
-        if lim.max_jerk is not None:
-            b = lim.max_jerk
-            d = a1 - a0
-            jb = hh * ca.repmat(ca.DM(b).T, n - 1, 1)
-            blocks.append((d - jb, -np.inf, 0.0))
-            blocks.append((d + jb, 0.0, np.inf))
-        if lim.min_position is not None or lim.max_position is not None:
-            lo = np.full(m, -np.inf) if lim.min_position is None else lim.min_position
-            hi = np.full(m, np.inf) if lim.max_position is None else lim.max_position
-            blocks.append((self._hull_points(q, h, alpha, "q"), lo, hi))
-        if lim.max_torque is not None:
-            blocks.append(self._torque_block(q, h, alpha, samples))
-        J = ca.sum1(ca.sum2((a1 - a0) ** 2 / hh))
-        f = self.time_weight * ca.sum1(h) + self.jerk_weight * J
-        gs, lbg, ubg = [], [], []
-        for expr, lo, hi in blocks:
-            gs.append(ca.vec(expr))
-            lbg.append(np.broadcast_to(lo, expr.shape).ravel(order="F"))
-            ubg.append(np.broadcast_to(hi, expr.shape).ravel(order="F"))
-        opts_ipopt = {"print_level": 5 if spec.verbose else 0, "sb": "yes"}
-        opts_ipopt.update(spec.options)
-        with solver_errors(spec):
-            solver = ca.nlpsol("jerkocp_time", "ipopt",
-                               {"x": x, "f": f, "g": ca.vertcat(*gs)},
-                               {"ipopt": opts_ipopt, "print_time": spec.verbose,
-                                "error_on_fail": False})
-        lbx = np.full(x.numel(), -np.inf)
-        ubx = np.full(x.numel(), np.inf)
-        lbx[: n - 1] = 1e-3 * float(np.min(self._h0))  # durations stay positive
-        if len(self._solver_cache) >= 8:
-            self._solver_cache.pop(next(iter(self._solver_cache)))
-        if lim.max_acceleration is not None:
-            idx = (n - 1) + np.arange(n * m).reshape((n, m), order="F")
-            lbx[idx], ubx[idx] = -lim.max_acceleration, lim.max_acceleration
-        built = (solver, np.concatenate(lbg), np.concatenate(ubg), lbx, ubx)
-        self._solver_cache[key] = built
-        return built
+    # ------------------------------------------------------------------ the first guess
+    def _segment_needs(self):
+        """Per-segment durations each limit needs on its own (rest to rest), a shape for
+        the first guess."""
+        dq = np.abs(np.diff(self.waypoints, axis=0))
+        need = [np.full(dq.shape[0], 1e-3)]
+        for kind in self.kinds:
+            if kind.order in (1, 2, 3):
+                lim = kind.limit
+                ok = np.isfinite(lim)
+                if not np.any(ok):
+                    continue
+                x = dq[:, ok] / lim[ok]
+                need.append({1: 1.5 * x, 2: np.sqrt(6 * x), 3: np.cbrt(32 * x)}[kind.order]
+                            .max(axis=1))
+        h = np.max(np.vstack(need), axis=0)
+        if len(need) == 1:  # no kinematic limit: one second per radian, at least
+            h = np.maximum(dq.max(axis=1), 1e-3)
+        return np.maximum(h, 1e-3 * h.max())
 
-    @staticmethod
-    def _state(q, h, alpha, i, f):
-        """Position, velocity, acceleration (1, m) at fraction ``f`` of interval ``i``
-        (eqs. 1-3, velocity as corrected)."""
-        hi = h[i]
-        b, a = f * hi, (1 - f) * hi
-        ai, aj = alpha[i, :], alpha[i + 1, :]
-        pos = (ai * a**3 / (6 * hi) + aj * b**3 / (6 * hi)
-               + (q[i + 1, :] / hi - hi * aj / 6) * b + (q[i, :] / hi - hi * ai / 6) * a)
-        vel = (-ai * a**2 / (2 * hi) + aj * b**2 / (2 * hi)
-               + (q[i + 1, :] - q[i, :]) / hi - hi * (aj - ai) / 6)
-        return pos, vel, ai * a / hi + aj * b / hi
+    def _grid(self, h):
+        """Node times from segment durations (subdivided evenly)."""
+        k = self.subdivisions
+        tw = self._t0 + np.r_[0.0, np.cumsum(h)]
+        frac = np.arange(k) / k
+        return np.r_[(tw[:-1, None] + h[:, None] * frac).ravel(), tw[-1]]
 
-    def _hull_points(self, q, h, alpha, kind):
-        """Bernstein coefficients of velocity (``kind="v"``) or position (``"q"``) on
-        ``hull_splits`` equal pieces of every interval: bounding them bounds the curve,
-        with the conservativeness shrinking as the square of the number of pieces."""
-        n = self.waypoints.shape[0]
-        k = self.hull_splits
-        rows = []
-        for i in range(n - 1):
-            for s in range(k):
-                fa, fb = s / k, (s + 1) / k
-                d = (fb - fa) * h[i]
-                qa, va, aa = self._state(q, h, alpha, i, fa)
-                qb, vb, _ = self._state(q, h, alpha, i, fb)
-                if kind == "v":
-                    rows += [va, va + d * aa / 2, vb]
-                else:
-                    rows += [qa + d * va / 3, qb - d * vb / 3]
-        return ca.vertcat(*rows)
+    def _through(self, h):
+        t = self._grid(h)
+        k = self.subdivisions
+        v = self._v
+        s = spline_through(t, np.arange(0, self.n, k), self.waypoints, v["v_start"],
+                           v["v_end"], v["a_start"], v["a_end"])
+        if s is None:
+            s = spline_through(t, np.arange(0, self.n, k), self.waypoints, v["v_start"],
+                               v["v_end"])
+        return s
 
-    def _torque_block(self, q, h, alpha, samples):
-        n, m = self.waypoints.shape
-        qs, vs, as_ = [], [], []
-        for i, f in samples:
-            pos, vel, acc = self._state(q, h, alpha, i, f)
-            qs.append(pos)
-            vs.append(vel)
-            as_.append(acc)
-        qs.append(q[n - 1, :])
-        vs.append(ca.DM(self._v["v_end"]).T)
-        as_.append(alpha[n - 1, :])
-        N = len(qs)
-        tau = self._rnea.map(N)(ca.vertcat(*qs).T, ca.vertcat(*vs).T, ca.vertcat(*as_).T).T
-        b = self.limits.max_torque * (1.0 - self.torque_margin)
-        return (tau, -b, b)
+    def _ratio(self, s):
+        """How much a uniform slow-down needs to stretch ``s`` to meet the kinematic limits."""
+        ev = Evaluation(s)
+        factor = 1.0
+        for kind in self.kinds:
+            if kind.order in (1, 2, 3):
+                _, _, ratio = kind.peaks(ev)[kind.name]
+                if ratio and ratio > 1:
+                    factor = max(factor, ratio ** (1.0 / kind.order))
+        return factor
 
-    def solve(self, *, verbose=False, **options):
-        """Solve with Ipopt (``**options`` are Ipopt options) and return a :class:`Solution`
-        whose ``times`` are the optimal node times; raises ``InfeasibleError`` or
-        ``SolverError`` as :meth:`JerkProblem.solve` does."""
+    def _guess_durations(self):
+        """Segment durations of the first guess."""
+        if self._h0 is not None:
+            return self._h0
+        if self._guess_cache is not None:
+            return self._guess_cache
+        h = self._segment_needs()
+        s = self._through(h)
+        # the price of time against the jerk integral: J ~ 1/lambda^5 under a uniform
+        # slow-down, so k_T T lambda + k_J J / lambda^5 is least at this lambda
+        J = self.jerk_weight * float(np.sum(s.jerk_cost))
+        T = float(np.sum(h))
+        lam = (5.0 * J / (self.time_weight * T)) ** (1.0 / 6.0) if J > 0 else 1.0
+        h = h * lam
+        for _ in range(3):
+            f = self._ratio(self._through(h))
+            if f <= 1.0:
+                break
+            h = h * f * 1.001
+        self._guess_cache = h
+        return h
+
+    # ------------------------------------------------------------------ Formulation hooks
+    def _fixed_nodes(self):
+        n, k = self.n, self.subdivisions
+        out = [("q", tuple(range(0, n, k))), ("v", (0, n - 1))]
+        if self._v["a_start"] is not None:
+            out.append(("a", (0,)))
+        if self._v["a_end"] is not None:
+            out.append(("a", (n - 1,)))
+        return out
+
+    def _fixed_values(self):
+        v, n, k = self._v, self.n, self.subdivisions
+        out = {("q", tuple(range(0, n, k))): self.waypoints,
+               ("v", (0, n - 1)): np.stack([v["v_start"], v["v_end"]])}
+        if v["a_start"] is not None:
+            out["a", (0,)] = v["a_start"][None]
+        if v["a_end"] is not None:
+            out["a", (n - 1,)] = v["a_end"][None]
+        return out
+
+    def _structure(self):
+        return (self.subdivisions, self._v["a_start"] is None, self._v["a_end"] is None,
+                self.time_weight is None)
+
+    def _objective(self, tr):
+        return ca.dot(tr.param("wn"), tr.jerk_integrals()) + tr.param("kt") * tr.duration()
+
+    def _scaling(self, settings):
+        h = self._guess_durations()
+        T0 = float(np.sum(h))
+        v = self._v
+        extra = [v["v_start"] * T0, v["v_end"] * T0]
+        extra += [v[k] * T0**2 for k in ("a_start", "a_end") if v[k] is not None]
+        c, r = scale_positions(self.waypoints, extra)
+        s = self._through(h)
+        w = np.full(self.m, self.jerk_weight)
+        J = float(np.dot(w, np.atleast_1d(s.jerk_cost)))
+        F0 = J + self.time_weight * T0
+        unit = float(np.sum(w * r**2)) / T0**5
+        if not (np.isfinite(F0) and F0 > 1e-12 * unit):
+            F0 = unit
+        return Scaling(c, r, T0, w * r**2 / (T0**5 * F0), self.time_weight * T0 / F0,
+                       1.0 / F0, F0)
+
+    def _guess(self, settings, sc):
+        return self._through(self._guess_durations())
+
+    def _times(self, tr, x, sc):
+        d = tr.unpack(x)[4]
+        return self._t0 + sc.T0 * np.r_[0.0, np.cumsum(d)]
+
+    def _end_velocities(self):
+        return self._v["v_start"], self._v["v_end"]
+
+    def _waypoint_times(self, traj):
+        return traj.x[::self.subdivisions].copy()
+
+    def _precheck_context(self):
+        v = self._v
+        points = [(f"waypoints[{k}]", q) for k, q in enumerate(self.waypoints)]
+        ends = [("v_start", self.waypoints[0], v["v_start"], v["a_start"]),
+                ("v_end", self.waypoints[-1], v["v_end"], v["a_end"])]
+        return Precheck(points=points, ends=ends)
+
+    def _equality_residuals(self, traj, sc):
+        dev = []
+        for key, t in (("a_start", traj.x[0]), ("a_end", traj.x[-1])):
+            if self._v[key] is not None:
+                dev.append(np.abs(sc.scale(np.atleast_1d(traj(t, 2)) - self._v[key], 2)))
+        return np.concatenate(dev) if dev else np.zeros(0)
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, *, warm_start=True, verbose=False, **options):
+        """Solve with Ipopt and return a :class:`~jerkocp.Solution` whose ``times`` are the
+        optimal node times and ``waypoint_times`` when each waypoint is passed.
+
+        ``**options`` are solve settings (``torque_samples``, ``check_density``,
+        ``max_refinements``, ``torque_margin``, ``hull_splits``), then Ipopt options;
+        raises ``InfeasibleError`` or ``SolverError`` as :meth:`JerkProblem.solve` does.
+        """
+        settings, options = split_settings(
+            self._settings.replace(warm_start=warm_start, verbose=verbose), dict(options))
         spec = SolverSpec("ipopt", options, verbose)
-        n, m = self.waypoints.shape
-        qq = self.waypoints[:, 0] if self._scalar else self.waypoints
-        v1 = self._v["v_start"][0] if self._scalar else self._v["v_start"]
-        vn = self._v["v_end"][0] if self._scalar else self._v["v_end"]
-        torque_fn = None if self._rnea is None else _verify.numeric_torque(self._rnea)
-        t_init = self._t0 + np.r_[0.0, np.cumsum(self._h0)]
-        start = ClampedCubicSpline(t_init, self.waypoints, self._v["v_start"], self._v["v_end"])
-        x0 = np.r_[self._h0, start.accelerations.ravel(order="F")]
-        _verify.check_end_velocities(self.limits, self._v["v_start"], self._v["v_end"])
-        k = self.torque_samples
-        samples = [(i, f) for i in range(n - 1) for f in np.arange(k + 1) / (k + 1)]
-
-        def build(samples):
-            solver, lbg, ubg, lbx, ubx = self._build(spec, samples)
-            return solver, {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-
-        def decode(x):
-            return ClampedCubicSpline(self._t0 + np.r_[0.0, np.cumsum(x[: n - 1])], qq, v1, vn)
-
-        def refine(samples, over, traj):
-            times = traj.x  # (interval, fraction) of each instant, where the samples live
-            idx = np.clip(np.searchsorted(times, over, side="right") - 1, 0, n - 2)
-            frac = (over - times[idx]) / np.diff(times)[idx]
-            return sorted(set(samples) | set(zip(idx.tolist(), frac.tolist(), strict=True)))
-
-        out = _verify.solve_checked(
-            spec, samples, x0, build=build, decode=decode, refine=refine, limits=self.limits,
-            # waypoint intervals are long: check at least 2000 instants in all
-            density=max(20, -(-2000 // (n - 1))), torque_fn=torque_fn,
-            max_refinements=self.max_refinements, verbose=verbose)
-        traj = out.trajectory
-        return Solution(trajectory=traj, jerk_cost=traj.jerk_cost,
-                        objective=float(out.result["f"]), success=True, status=out.status,
-                        iterations=out.stats.get("iter_count"), solve_time=out.elapsed,
-                        stats=out.stats, duration=traj.duration, times=traj.x,
-                        check=out.check, refinements=out.rounds, method="nlp",
-                        solver="ipopt", torque_fn=torque_fn)
+        self.precheck()
+        return solve_checked(self, spec, settings)

@@ -1,212 +1,312 @@
-"""The spline as CasADi expressions: node values as decision variables, eqs. (1)-(14).
+"""The spline as CasADi expressions: one transcription for every problem class.
 
-Everything here is linear in the decision variables (interior node positions and node
-accelerations) with numeric coefficients from the grid, built as sparse matrices once:
-evaluation at any instant, the relations ``K alpha = B`` (eqs. 7-10) and the Bernstein
-control points that bound velocity and position in continuous time.
+A C2 cubic spline is a triple integrator driven by a piecewise-constant jerk
+(docs/theory.md, "the optimum as a projection"). The decision variables are, node by
+node, the state ``x_k = (q_k, v_k, a_k)`` and, interval by interval, the jerk ``u_k``
+(and the duration ``d_k`` when durations are free); the spline relations are the exact
+integration of each interval,
+
+    q_{k+1} = q_k + d v_k + d^2 a_k / 2 + d^3 u_k / 6
+    v_{k+1} = v_k + d a_k + d^2 u_k / 2,      a_{k+1} = a_k + d u_k,
+
+equivalent to eqs. (1)-(10) (``K alpha = B`` follows by eliminating ``v`` and ``u``),
+and the jerk integral of eq. (12) is ``sum_k u_k^2 d_k``. Everything is built from a
+few small SX functions of one interval, mapped over all intervals (``Function.map``),
+so that building costs little next to solving.
+
+Three ways of feeding it, the same equations:
+
+- fixed node times: ``d_k`` numeric (``JerkProblem``);
+- uniformly scaled times: ``d_k`` numeric and one time scale ``s`` a variable (a free
+  duration, the minimum duration of a grid);
+- free interval durations: every ``d_k`` a variable (``TimeJerkProblem``,
+  ``time_optimal``).
+
+Units are scaled so that the solver's tolerances mean the same at every scale: time by
+``T0`` (the grid's span, or the first guess of the duration), joint ``j``'s positions
+as ``(q - c_j) / r_j``. The clock of the variables is ``tau = t / (T0 s)``: a derivative
+of order ``nu`` in real units is ``r / (T0 s)^nu`` times its value here. ``c``, ``r``,
+``T0`` and the objective's coefficients are parameters, so one built solver serves
+every problem of the same structure (grid, limit kinds, samples), whatever its numbers.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .._spline import stiffness_banded
+__all__ = ["Transcription", "Block", "locate", "FIXED", "SCALED", "FREE", "PARAMS"]
 
-__all__ = ["SplineSymbols", "evaluation_matrices"]
+FIXED, SCALED, FREE = "fixed", "scaled", "free"
+#: the named parameter slots (each m long, or scalar), in order
+PARAMS = (("c", "m"), ("r", "m"), ("T0", 1), ("wn", "m"), ("kt", 1), ("ku", 1))
 
 
-def evaluation_matrices(t, instants, nu):
-    """Sparse (N, n) matrices ``Wq, Wa`` with ``d^nu q/dt^nu (instants) = Wq q + Wa alpha``.
+def _interval_functions(m):
+    """SX functions of one interval: the next state, and the state at a fraction."""
+    x = ca.SX.sym("x", 3 * m)
+    u = ca.SX.sym("u", m)
+    d = ca.SX.sym("d")
+    f = ca.SX.sym("f")
+    q, v, a = x[:m], x[m:2 * m], x[2 * m:]
 
-    From eqs. (1)-(4) (velocity as corrected in docs/theory.md); an instant on a node belongs
-    to the interval on its right, the last node to the last interval.
-    """
+    def state(tau):
+        return ca.vertcat(q + tau * (v + tau * (a / 2 + tau * u / 6)),
+                          v + tau * (a + tau * u / 2), a + tau * u)
+
+    step = ca.Function("jk_step", [x, u, d], [state(d)])
+    at = ca.Function("jk_at", [x, u, d, f], [state(f * d)])
+    return step, at
+
+
+def locate(t, instants):
+    """(interval index, fraction in [0, 1]) of each instant on the grid ``t``; an
+    instant on a node belongs to the interval on its right, the last node to the last
+    interval."""
     instants = np.atleast_1d(np.asarray(instants, dtype=float))
-    n = t.size
-    i = np.clip(np.searchsorted(t, instants, side="right") - 1, 0, n - 2)
-    h = t[i + 1] - t[i]
-    b = instants - t[i]
-    a = t[i + 1] - instants
-    if nu == 0:
-        cq = (a / h, b / h)
-        ca_ = (a**3 / (6 * h) - h * a / 6, b**3 / (6 * h) - h * b / 6)
-    elif nu == 1:
-        cq = (-1.0 / h, 1.0 / h)
-        ca_ = (-(a**2) / (2 * h) + h / 6, b**2 / (2 * h) - h / 6)
-    elif nu == 2:
-        cq = (np.zeros_like(h), np.zeros_like(h))
-        ca_ = (a / h, b / h)
-    elif nu == 3:
-        cq = (np.zeros_like(h), np.zeros_like(h))
-        ca_ = (-1.0 / h, 1.0 / h)
-    else:
-        raise ValueError(f"`nu` must be 0, 1, 2 or 3, got {nu!r}.")
-    rows = np.arange(instants.size)
-    shape = (instants.size, n)
-
-    def mat(c):
-        return sp.csc_matrix((np.r_[c[0], c[1]], (np.r_[rows, rows], np.r_[i, i + 1])),
-                             shape=shape)
-
-    return mat(cq), mat(ca_)
+    i = np.clip(np.searchsorted(t, instants, side="right") - 1, 0, t.size - 2)
+    frac = (instants - t[i]) / (t[i + 1] - t[i])
+    return i, np.clip(frac, 0.0, 1.0)
 
 
-def _dm(m):
-    return ca.DM(sp.csc_matrix(m))
+@dataclass
+class Block:
+    """A group of constraint rows: ``expr`` is (m, K) (``vec`` gives the rows, joint
+    fastest); ``kind`` and ``tag`` say who fills in its bounds at solve time; ``order``
+    the time derivative its bounds scale with (``None``: no scaling)."""
+
+    kind: str
+    tag: str
+    expr: object
+    order: int | None
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def size(self):
+        return int(self.expr.numel())
 
 
-class SplineSymbols:
-    """Decision variables and parameters of the spline on grid ``t`` for ``m`` joints.
+class Transcription:
+    """The decision variables, parameters and spline expressions of one problem structure.
+
+    Parameters
+    ----------
+    n, m : int
+        Nodes and joints.
+    timing : {"fixed", "scaled", "free"}
+    d_ref : ndarray (n-1,), optional
+        The interval durations in units of ``T0`` (fixed and scaled timing).
+    hull_splits : int
+        Pieces per interval for the Bernstein (convex-hull) bounds of position and
+        velocity: the bound is conservative by at most ``|jerk| h^2 / (8 k^2)`` in velocity.
 
     Attributes
     ----------
-    kind : casadi.SX or casadi.MX  the symbol type (MX keeps inverse-dynamics calls whole)
-    q_inner : SX (n-2, m)     interior node positions (decision variables)
-    alpha : SX (n, m)         node accelerations (decision variables)
-    scale : SX or float       time scale of the grid (a variable when the duration is free)
-    x : SX column             all decision variables, ``vec(q_inner)``, ``vec(alpha)``, scale
-    p : SX column             parameters: q_start, q_end, v_start, v_end, a_start, a_end,
-                              then the via positions, each ``m`` long
-    q : SX (n, m)             all node positions (ends from the parameters)
+    w : MX column       all decision variables, stage by stage: ``x_0, u_0, [d_0], x_1, ...``
+    p : MX column       parameters (:data:`PARAMS`)
+    X : MX (3m, n)      node states; ``q``, ``v``, ``a`` are its (m, n) row blocks
+    U : MX (m, n-1)     interval jerks
+    D : MX or DM (1, n-1)  interval durations (clock units)
+    s : MX or float     the time scale (1 unless timing is "scaled")
     """
 
-    def __init__(self, t, m, n_via=0, free_time=False, kind=ca.SX):
-        self.kind = kind
-        self.t = t
-        self.n = n = t.size
-        self.m = m
-        self.h = np.diff(t)
-        self.q_inner = kind.sym("q", n - 2, m)
-        self.alpha = kind.sym("alpha", n, m)
-        parts = [ca.vec(self.q_inner), ca.vec(self.alpha)]
-        if free_time:
-            self.scale = kind.sym("scale")
-            parts.append(self.scale)
+    def __init__(self, n, m, timing=FIXED, d_ref=None, hull_splits=1):
+        if timing not in (FIXED, SCALED, FREE):
+            raise ValueError(f"unknown timing {timing!r}")
+        self.n, self.m, self.timing = n, m, timing
+        self.hull_splits = int(hull_splits)
+        ni = n - 1
+        per = 4 * m + (1 if timing == FREE else 0)
+        self.stage = per
+        self.n_w = per * ni + 3 * m + (1 if timing == SCALED else 0)
+        self.w = ca.MX.sym("w", self.n_w)
+        body = ca.reshape(self.w[:per * ni], per, ni)
+        last = self.w[per * ni:per * ni + 3 * m]
+        self.X = ca.horzcat(body[:3 * m, :], last)
+        self.U = body[3 * m:4 * m, :]
+        if timing == FREE:
+            self.D = body[4 * m, :]
         else:
-            self.scale = 1.0
-        self.free_time = free_time
-        self.x = ca.vertcat(*parts)
-        self.p = kind.sym("p", (6 + n_via) * m)
-        rows = [self.p[k * m:(k + 1) * m].T for k in range(6 + n_via)]
-        self.q_start, self.q_end, self.v_start, self.v_end, self.a_start, self.a_end = rows[:6]
-        self.via_q = rows[6:]
-        self.q = ca.vertcat(self.q_start, self.q_inner, self.q_end)
+            self.d_ref = np.asarray(d_ref, dtype=float)
+            self.D = ca.DM(self.d_ref.reshape(1, -1))
+        self.s = self.w[-1] if timing == SCALED else 1.0
+        self.q, self.v, self.a = self.X[:m, :], self.X[m:2 * m, :], self.X[2 * m:, :]
+        sizes = [m if k == "m" else k for _, k in PARAMS]
+        self.p = ca.MX.sym("p", int(sum(sizes)))
+        self._slots, off = {}, 0
+        for (name, _), size in zip(PARAMS, sizes, strict=True):
+            self._slots[name] = (off, size)
+            off += size
+        self._step, self._at = _interval_functions(m)
+        self.blocks: list[Block] = []
+        self.hull_intervals: dict = {}
+        self.var_bounds: list = []  # (kind, tag, index array (m, K), order)
 
-    # -- index helpers for bounds on the decision vector ---------------------------------
-    @property
-    def n_x(self):
-        return self.x.numel()
+    # -- layout --------------------------------------------------------------------
+    def param(self, name):
+        off, size = self._slots[name]
+        return self.p[off:off + size]
 
-    def q_inner_index(self):
-        return np.arange((self.n - 2) * self.m)
+    def pack_params(self, **values):
+        out = np.zeros(self.p.numel())
+        for name, (off, size) in self._slots.items():
+            out[off:off + size] = np.broadcast_to(values.get(name, 0.0), (size,))
+        return out
 
-    def alpha_index(self):
-        return (self.n - 2) * self.m + np.arange(self.n * self.m)
+    def index(self, what, nodes=None):
+        """Indices into ``w`` of ``"q"``, ``"v"``, ``"a"`` at nodes (m, K), of ``"u"``
+        or ``"d"`` of intervals, or of ``"s"``."""
+        m, per, ni = self.m, self.stage, self.n - 1
+        if what == "s":
+            return np.array([self.n_w - 1])
+        if what in ("u", "d"):
+            k = np.arange(ni) if nodes is None else np.asarray(nodes)
+            if what == "d":
+                return k * per + 4 * m
+            return k[None, :] * per + 3 * m + np.arange(m)[:, None]
+        k = np.arange(self.n) if nodes is None else np.atleast_1d(nodes)
+        off = {"q": 0, "v": m, "a": 2 * m}[what]
+        base = np.where(k < ni, k * per, per * ni)
+        return base[None, :] + off + np.arange(m)[:, None]
 
-    def pack(self, q_nodes, alpha, scale=1.0):
-        """Decision vector from node positions (n, m) and accelerations (n, m)."""
-        parts = [np.asarray(q_nodes)[1:-1].ravel(order="F"), np.asarray(alpha).ravel(order="F")]
-        if self.free_time:
-            parts.append([scale])
-        return np.concatenate(parts)
+    def pack(self, q, v, a, u, d=None, s=1.0):
+        """The decision vector from node values (n, m), jerks (n-1, m) and, for free
+        timing, durations (n-1,), all in clock units."""
+        out = np.zeros(self.n_w)
+        out[self.index("q")] = q.T
+        out[self.index("v")] = v.T
+        out[self.index("a")] = a.T
+        out[self.index("u")] = u.T
+        if self.timing == FREE:
+            out[self.index("d")] = d
+        if self.timing == SCALED:
+            out[-1] = s
+        return out
 
-    def unpack(self, x):
-        """(interior positions (n-2, m), accelerations (n, m), scale) from a solution."""
-        x = np.asarray(x, dtype=float).ravel()
-        k = (self.n - 2) * self.m
-        q_inner = x[:k].reshape((self.n - 2, self.m), order="F")
-        alpha = x[k:k + self.n * self.m].reshape((self.n, self.m), order="F")
-        scale = float(x[-1]) if self.free_time else 1.0
-        return q_inner, alpha, scale
+    def unpack(self, w):
+        """``(q, v, a, u, d, s)`` in clock units from a decision vector."""
+        w = np.asarray(w, dtype=float).ravel()
+        q, v, a = (w[self.index(k)].T for k in "qva")
+        u = w[self.index("u")].T
+        d = w[self.index("d")] if self.timing == FREE else self.d_ref
+        s = float(w[-1]) if self.timing == SCALED else 1.0
+        return q, v, a, u, d, s
 
-    # -- expressions ---------------------------------------------------------------------
-    def linear(self, Wq, Wa):
-        """``Wq q + Wa alpha`` for numeric matrices (N, n): an SX (N, m)."""
-        return ca.mtimes(_dm(Wq), self.q) + ca.mtimes(_dm(Wa), self.alpha)
+    # -- expressions -------------------------------------------------------------------
+    def relations(self):
+        """The spline relations, (3m, n-1): zero on a valid spline."""
+        ni = self.n - 1
+        nxt = self._step.map(ni)(self.X[:, :-1], self.U, self.D)
+        return self.X[:, 1:] - nxt
 
-    def at(self, instants, nu=0):
-        """The ``nu``-th derivative at ``instants`` of the reference grid, in real units:
-        SX (N, m). With a free duration, time derivatives are divided by scale^nu."""
-        Wq, Wa = evaluation_matrices(self.t, instants, nu)
-        expr = self.linear(Wq, Wa)
-        return expr if nu == 0 or not self.free_time else expr / self.scale**nu
+    def states_at(self, intervals, fractions):
+        """``(q, v, a)`` (each (m, K), clock units) at fractions of intervals."""
+        k = np.asarray(intervals, dtype=int)
+        f = ca.DM(np.asarray(fractions, dtype=float).reshape(1, -1))
+        D = self.D[:, list(k)] if self.timing == FREE else ca.DM(self.d_ref[k].reshape(1, -1))
+        z = self._at.map(k.size)(self.X[:, list(k)], self.U[:, list(k)], D, f)
+        m = self.m
+        return z[:m, :], z[m:2 * m, :], z[2 * m:, :]
 
-    def stiffness(self):
-        """``K`` of eq. (8) as a sparse (n, n) matrix."""
-        ab = stiffness_banded(self.h)
-        return sp.diags([ab[1], ab[0, 1:], ab[0, 1:]], [0, 1, -1], shape=(self.n, self.n))
-
-    def rhs(self):
-        """``B`` of eq. (10), SX (n, m): ``B = -E q + (-v_1, 0, ..., 0, v_n)``, eqs. (15)-(18).
-
-        End velocities are on the reference grid (real velocity times scale).
-        """
-        n, w = self.n, 1.0 / self.h
-        E = sp.diags([np.r_[w, 0] + np.r_[0, w], -w, -w], [0, 1, -1], shape=(n, n))
-        bv = ca.vertcat(-self.v_start * self.scale, self.kind.zeros(n - 2, self.m),
-                        self.v_end * self.scale)
-        return bv - ca.mtimes(_dm(E), self.q)
-
-    def spline_relations(self):
-        """``K alpha - B`` of eqs. (7)-(10), SX (n, m); zero on a valid spline."""
-        return ca.mtimes(_dm(self.stiffness()), self.alpha) - self.rhs()
+    def hull_points(self, order, intervals=None):
+        """Bernstein coefficients bounding position (``order=0``) or velocity (1) on
+        ``hull_splits`` pieces of each of ``intervals`` (default: all), beyond the node
+        values: bounding these and the nodes bounds the curve for all t (convex-hull
+        property). An (m, K) expression."""
+        k = self.hull_splits
+        ivs = np.arange(self.n - 1) if intervals is None else np.asarray(intervals, dtype=int)
+        ni = ivs.size
+        if ni == 0:
+            return ca.MX(self.m, 0)
+        rows = []
+        cuts = np.arange(k + 1) / k
+        q, v, a = self.states_at(np.repeat(ivs, k + 1), np.tile(cuts, ni))
+        D = self.D[:, list(ivs)] if self.timing == FREE else ca.DM(self.d_ref[ivs].reshape(1, -1))
+        width = ca.repmat(D / k, self.m, 1)
+        for piece in range(k):
+            sel_a = list(np.arange(ni) * (k + 1) + piece)
+            sel_b = list(np.arange(ni) * (k + 1) + piece + 1)
+            if order == 1:
+                rows.append(v[:, sel_a] + width * a[:, sel_a] / 2)
+                if piece + 1 < k:
+                    rows.append(v[:, sel_b])
+            else:
+                rows.append(q[:, sel_a] + width * v[:, sel_a] / 3)
+                rows.append(q[:, sel_b] - width * v[:, sel_b] / 3)
+                if piece + 1 < k:
+                    rows.append(q[:, sel_b])
+        return ca.horzcat(*rows)
 
     def jerk_integrals(self):
-        """The exact global jerk of eq. (12) for each joint, SX (1, m), in real units."""
-        d = self.alpha[1:, :] - self.alpha[:-1, :]
-        w = _dm(np.diag(1.0 / self.h))
-        J = ca.sum1(d * ca.mtimes(w, d))
-        return J if not self.free_time else J / self.scale**5
+        """``sum_k u_k^2 d_k`` per joint (m, 1): eq. (12) in clock units (times
+        ``r^2 / (T0 s)^5`` in real units)."""
+        return ca.sum2(self.U**2 * ca.repmat(self.D, self.m, 1))
 
-    def jerks(self):
-        """Constant jerk of each interval (reference grid), SX (n-1, m)."""
-        w = _dm(sp.diags(1.0 / self.h))
-        return ca.mtimes(w, self.alpha[1:, :] - self.alpha[:-1, :])
+    def duration(self):
+        """The duration in units of ``T0``."""
+        return ca.sum2(self.D) * self.s
 
-    def velocity_control_points(self):
-        """Bernstein coefficients of the velocity, SX (2n-1, m) on the reference grid.
+    def real(self, expr, order):
+        """``expr`` (m, K), a derivative of ``order`` in clock units, in real units
+        (an MX of the variables and parameters)."""
+        c, r = self.param("c"), self.param("r")
+        K = expr.shape[1]
+        if order == 0:
+            return ca.repmat(c, 1, K) + ca.repmat(r, 1, K) * expr
+        return ca.repmat(r, 1, K) * expr / (self.param("T0") * self.s) ** order
 
-        On each interval the velocity is a quadratic with Bernstein coefficients
-        ``v_i``, ``v_i + h_i alpha_i / 2``, ``v_{i+1}``; by the convex-hull property,
-        bounding these bounds the velocity for all t. The node values come first (n
-        rows), then the interval midpoints (n-1 rows).
-        """
-        t, h = self.t, self.h
-        Wq_n, Wa_n = evaluation_matrices(t, t, 1)
-        Wq_s, Wa_s = evaluation_matrices(t, t[:-1], 1)
-        n = self.n
-        mid_a = Wa_s + sp.csc_matrix((h / 2, (np.arange(n - 1), np.arange(n - 1))),
-                                     shape=(n - 1, n))
-        return self.linear(sp.vstack([Wq_n, Wq_s]), sp.vstack([Wa_n, mid_a]))
+    # -- constraints -------------------------------------------------------------------
+    def add_block(self, kind, tag, expr, order, **meta):
+        self.blocks.append(Block(kind, tag, expr, order, meta))
 
-    def position_control_points(self):
-        """The inner Bernstein coefficients of the position, SX (2(n-1), m).
+    def bound_nodes(self, kind, what, order):
+        """Bound ``q``, ``v`` or ``a`` at every node by the kind's limits: as variable
+        bounds when the clock is real time, as rows ``x / s^order`` otherwise."""
+        if self.timing == SCALED and order:
+            X = {"q": self.q, "v": self.v, "a": self.a}[what]
+            self.add_block(kind, "nodes", X / self.s**order, order)
+        else:
+            self.var_bounds.append((kind, "nodes", self.index(what), order))
 
-        The cubic on interval i has coefficients ``q_i``, ``q_i + h v_i / 3``,
-        ``q_{i+1} - h v_{i+1} / 3``, ``q_{i+1}``; with the nodes bounded too, the
-        position stays within bounds for all t.
-        """
-        t, h = self.t, self.h
-        n = self.n
-        idx = np.arange(n - 1)
-        Wq_s, Wa_s = evaluation_matrices(t, t[:-1], 1)  # v at interval starts
-        Wq_e, Wa_e = _left_limit_velocity(t)  # v at interval ends, from the same cubic
-        sel0 = sp.csc_matrix((np.ones(n - 1), (idx, idx)), shape=(n - 1, n))
-        sel1 = sp.csc_matrix((np.ones(n - 1), (idx, idx + 1)), shape=(n - 1, n))
-        H3 = sp.diags(h / 3.0)
-        P1q, P1a = sel0 + H3 @ Wq_s, H3 @ Wa_s
-        P2q, P2a = sel1 - H3 @ Wq_e, -(H3 @ Wa_e)
-        return self.linear(sp.vstack([P1q, P2q]), sp.vstack([P1a, P2a]))
+    def bound_jerk(self, kind):
+        if self.timing == SCALED:
+            self.add_block(kind, "intervals", self.U / self.s**3, 3)
+        else:
+            self.var_bounds.append((kind, "intervals", self.index("u"), 3))
+
+    def bound_hull(self, kind, order):
+        """Bound the kind's hull points (on the intervals of ``hull_intervals[kind]``,
+        every interval when absent)."""
+        intervals = self.hull_intervals.get(kind)
+        if intervals is not None and len(intervals) == 0:
+            return
+        expr = self.hull_points(order, intervals)
+        if self.timing == SCALED and order:
+            expr = expr / self.s**order
+        self.add_block(kind, "hull", expr, order)
+
+    # -- assembly ----------------------------------------------------------------------
+    def g(self, blocks=None):
+        """All constraint rows: the relations, then every block's ``vec``."""
+        parts = [ca.vec(self.relations())]
+        parts += [ca.vec(b.expr) for b in (self.blocks if blocks is None else blocks)]
+        return ca.vertcat(*parts)
 
 
-def _left_limit_velocity(t):
-    """Velocity at the right end of each interval from that interval's cubic."""
-    n = t.size
-    h = np.diff(t)
-    i = np.arange(n - 1)
-    rows = np.r_[i, i]
-    Wq = sp.csc_matrix((np.r_[-1.0 / h, 1.0 / h], (rows, np.r_[i, i + 1])), shape=(n - 1, n))
-    Wa = sp.csc_matrix((np.r_[h / 6.0, h / 3.0], (rows, np.r_[i, i + 1])), shape=(n - 1, n))
-    return Wq, Wa
+def scaled_bounds(order, lo, hi, c, r, T0):
+    """Real per-joint bounds (m,) as bounds in the transcription's units."""
+    if order is None:
+        return lo, hi
+    if order == 0:
+        return (lo - c) / r, (hi - c) / r
+    f = T0**order / r
+    return lo * f, hi * f
+
+
+def sparse_dm(mat):
+    """A CasADi DM that keeps a scipy matrix's sparsity (a dense DM would make every
+    product dense)."""
+    return ca.DM(sp.csc_matrix(mat))

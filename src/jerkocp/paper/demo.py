@@ -33,6 +33,7 @@ def run_demo(out) -> int:
     """Table 1, the paper's figures, the paper's motion, and a torque-limited six-axis
     plan of the Appendix A robot, with a plot and a CSV under ``out``."""
     from .. import JerkProblem, Limits, io, minimize_jerk, paper, plotting, robots
+    from ..dynamics import torques
     from . import write_figures
 
     out = Path(out)
@@ -74,7 +75,7 @@ def run_demo(out) -> int:
           f"status {sol.status}")
     dense = np.linspace(0.0, mo["duration"], 20 * mo["nodes"])
     tau = np.abs(sol.torque(dense)).max(axis=0)
-    tau_free = np.abs(_free_torque(prob, free, dense)).max(axis=0)
+    tau_free = np.abs(torques(model, free, dense)).max(axis=0)
     vel = np.abs(sol.trajectory(dense, 1)).max(axis=0)
     print("  joint      peak torque [N m]  limit [N m]  (free optimum)  peak |v| / limit")
     for j, name in enumerate(names):
@@ -88,9 +89,3 @@ def run_demo(out) -> int:
     print()
     print("Wrote " + ", ".join(str(p) for p in figs + [csv, png]))
     return 0
-
-
-def _free_torque(prob, traj, t):
-    from ..ocp.check import numeric_torque, torque_along
-
-    return torque_along(numeric_torque(prob._rnea), traj, t)

@@ -3,8 +3,9 @@
 ``appendix_a()`` builds the six-axis robot of the paper from the URDF shipped in this
 package (its geometry choices are documented in the file and in docs/robot-model.md);
 ``load(name)`` loads ``"ur5"``, ``"ur10"``, ``"panda"`` (fingers locked) or any URDF
-path. Only models whose joints are all one-degree-of-freedom revolute or prismatic
-joints (``nq == nv``) are accepted: the planner's node values are joint coordinates.
+path. Only models whose joints are all one-degree-of-freedom revolute, continuous or
+prismatic joints are accepted (``jerkocp.dynamics.JOINT_TYPES``): the planner's node
+values are joint coordinates, a continuous joint's angle unbounded.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import os
 import sysconfig
 from importlib import resources
 from pathlib import Path
+
+from ..dynamics import check_joints
 
 __all__ = ["appendix_a", "load", "urdf_path", "example_robot_data_dir", "NAMES"]
 
@@ -23,10 +26,6 @@ _ERD = {
     "panda": "panda_description/urdf/panda.urdf",
 }
 NAMES = ("appendix_a",) + tuple(_ERD)
-_SUPPORTED = {
-    "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
-    "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned",
-}
 
 
 def urdf_path(name: str) -> Path:
@@ -56,19 +55,6 @@ def example_robot_data_dir() -> Path:
     )
 
 
-def _check_joints(model, source):
-    bad = [(model.names[i], j.shortname()) for i, j in enumerate(model.joints)
-           if i > 0 and j.shortname() not in _SUPPORTED]
-    if bad or model.nq != model.nv:
-        raise ValueError(
-            f"{source}: the planner handles 1-DoF revolute and prismatic joints only; "
-            f"unsupported: {bad or 'a joint with nq != nv'}."
-        )
-    if model.nv == 0:
-        raise ValueError(f"{source}: the model has no moving joints.")
-    return model
-
-
 def appendix_a():
     """The six-axis robot of the paper's Appendix A as a ``pinocchio.Model``.
 
@@ -85,7 +71,7 @@ def appendix_a():
     """
     import pinocchio as pin
 
-    return _check_joints(pin.buildModelFromUrdf(str(urdf_path("appendix_a"))), "appendix_a")
+    return check_joints(pin.buildModelFromUrdf(str(urdf_path("appendix_a"))), "appendix_a")
 
 
 def load(name):
@@ -93,8 +79,8 @@ def load(name):
     ``"panda"``) or from a URDF path.
 
     The Panda's two finger joints are locked at zero (7 joints remain). ``ValueError``
-    for an unknown name or a URDF with joints the planner cannot handle (continuous,
-    floating, spherical, planar...); ``FileNotFoundError`` for a missing file.
+    for an unknown name or a URDF with joints the planner cannot handle (floating,
+    spherical, planar...); ``FileNotFoundError`` for a missing file.
     """
     import pinocchio as pin
 
@@ -108,7 +94,7 @@ def load(name):
         if text == "panda":
             lock = [model.getJointId(n) for n in ("panda_finger_joint1", "panda_finger_joint2")]
             model = pin.buildReducedModel(model, lock, pin.neutral(model))
-        return _check_joints(model, text)
+        return check_joints(model, text)
     path = Path(text)
     if path.suffix.lower() != ".urdf" and not path.exists():
         raise ValueError(f"unknown robot {text!r}; known: {', '.join(NAMES)}, "
@@ -119,4 +105,4 @@ def load(name):
         model = pin.buildModelFromUrdf(str(path))
     except (RuntimeError, ValueError) as exc:
         raise ValueError(f"{text}: not a valid URDF ({exc}).") from None
-    return _check_joints(model, text)
+    return check_joints(model, text)

@@ -1,0 +1,515 @@
+"""What every problem class hands the solve loop: the transcription built for its
+structure, the numbers of one solve, the decoding of a result and its check.
+
+A :class:`Formulation` subclass (``JerkProblem``, ``TimeJerkProblem``, the minimum-time
+problems) says which timing it uses, which node values are fixed, which extra rows it
+has (via points), its objective, its scaling and its first guess; everything else (the
+limit kinds' transcription and bounds, user constraints, the choice of the compiled
+torque route, the cache of built solvers, the check) is here, once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .._spline import ClampedCubicSpline
+from ..dynamics import Dynamics, as_inverse_dynamics
+from .check import RTOL, Evaluation, check
+from .constraints import LimitKind, Precheck, registered
+from .limits import Limits
+from .solve import Solution
+from .solvers import BUILT, solver_errors
+from .transcription import FIXED, FREE, SCALED, Transcription, locate, scaled_bounds
+
+__all__ = ["Formulation", "Scaling", "Numbers", "Built", "limits_and_dynamics"]
+
+#: relative tolerance of the equalities of a returned trajectory (end accelerations, via
+#: points) in the problem's scaled units
+EQ_TOL = 1e-7
+
+
+def limits_and_dynamics(limits, robot, m):
+    """``(limits resolved to m joints, inverse dynamics or None)``, checked together:
+    torque limits need a robot."""
+    if limits is None:
+        limits = Limits()
+    if not isinstance(limits, Limits):
+        raise TypeError("`limits` must be a jerkocp.Limits.")
+    limits = limits.resolve(m)
+    rnea = as_inverse_dynamics(robot, m)
+    for kind in registered():
+        if kind.needs_robot and rnea is None and kind.from_limits(limits) is not None:
+            raise ValueError(f"`limits.{kind.fields[0].name}` needs a `robot` (inverse "
+                             "dynamics).")
+    return limits, rnea
+
+
+@dataclass
+class Scaling:
+    """The units of one solve: positions ``(q - c) / r`` per joint, time by ``T0``; the
+    objective's coefficients ``wn`` (per joint), ``kt`` (time) and ``ku`` (added costs),
+    and ``F0``, the objective's real value per unit of the scaled one."""
+
+    c: np.ndarray
+    r: np.ndarray
+    T0: float
+    wn: np.ndarray
+    kt: float = 0.0
+    ku: float = 0.0
+    F0: float = 1.0
+
+    def scale(self, value, order):
+        """Real values (K, m) of the ``order``-th derivative in scaled units."""
+        if order == 0:
+            return (value - self.c) / self.r
+        return value * (self.T0**order / self.r)
+
+
+@dataclass
+class Numbers:
+    """The numeric inputs of one solver call and the scaling they are in."""
+
+    inputs: dict
+    scaling: Scaling
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """What the refinement rounds have added: the torque samples ``(intervals,
+    fractions)`` and, per lazily bounded kind, the intervals whose hulls are bounded."""
+
+    samples: tuple
+    hull: dict
+
+    def key(self):
+        parts = [self.samples[0].tobytes(), self.samples[1].tobytes()]
+        parts += [f"{k}:".encode() + np.asarray(v).tobytes() for k, v in sorted(self.hull.items())]
+        return hashlib.sha256(b"|".join(parts)).digest()
+
+
+@dataclass
+class Built:
+    """A built solver and the transcription it was built from."""
+
+    solver: object
+    tr: Transcription
+    user_rows: list = field(default_factory=list)
+    user_fn: object = None
+
+
+def scale_positions(points, extra=()):
+    """``(c, r)``: the centre and half-range of the given positions (K, m), widened by
+    the magnitudes in ``extra`` (each (m,)), floored so that no joint gets r = 0."""
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    c = 0.5 * (lo + hi)
+    r = 0.5 * (hi - lo)
+    for e in extra:
+        r = np.maximum(r, np.abs(np.asarray(e, dtype=float)))
+    top = float(np.max(r)) if r.size else 0.0
+    floor = max(top * 1e-6, np.finfo(float).tiny * 1e10)
+    if top == 0.0:  # nothing moves: any unit will do, keep the numbers as they are
+        floor = 1.0
+    return c, np.maximum(r, floor)
+
+
+class Formulation:
+    """Shared machinery of the problem classes (see the module docstring)."""
+
+    timing = FIXED
+    method = "nlp"
+    default_hull_splits = 1
+    #: bound the position and velocity hulls only on the intervals where a round finds
+    #: them exceeded (long waypoint intervals: most hull rows would never be active)
+    lazy_hull = False
+
+    # -- set by subclasses ---------------------------------------------------------
+    n: int
+    m: int
+    limits: Limits
+    _rnea: object = None
+    _scalar: bool = False
+
+    def _init_common(self, limits, robot, m):
+        self.limits, self._rnea = limits_and_dynamics(limits, robot, m)
+        self._model = robot if hasattr(robot, "njoints") else None
+        self.kinds = [k for k in (cls.from_limits(self.limits) for cls in registered())
+                      if k is not None]
+        self._dynamics = None if self._rnea is None else Dynamics(self._rnea)
+        self._user_g = []  # (Function(w, p) -> expr (real units), lower, upper)
+        self._user_f = []  # Function(w, p) -> scalar (real units)
+        self._base = None
+        self._digest = None
+
+    # -- hooks for the subclasses ------------------------------------------------------
+    def _d_ref(self):
+        """Interval durations in units of T0 (fixed and scaled timing)."""
+        raise NotImplementedError
+
+    def _fixed_nodes(self):
+        """``[(what, nodes), ...]``: the node values (``"q"``, ``"v"``, ``"a"``) the
+        problem fixes (its structure)."""
+        raise NotImplementedError
+
+    def _fixed_values(self):
+        """``{(what, nodes): real values (K, m)}`` for :meth:`_fixed_nodes`."""
+        raise NotImplementedError
+
+    def _extra_blocks(self, tr):
+        """Add the problem's own rows (via points, a duration cap) to ``tr``."""
+
+    def _extra_bounds(self, block, sc):
+        raise NotImplementedError
+
+    def _objective(self, tr):
+        raise NotImplementedError
+
+    def _scaling(self, settings):
+        raise NotImplementedError
+
+    def _guess(self, settings, sc):
+        """A real-time spline to start from (``ClampedCubicSpline`` or PPoly whose node
+        times are the guess's)."""
+        raise NotImplementedError
+
+    def _times(self, tr, x, sc):
+        """Real node times of a result."""
+        raise NotImplementedError
+
+    def _end_velocities(self):
+        raise NotImplementedError
+
+    def _precheck_context(self):
+        raise NotImplementedError
+
+    def _equality_residuals(self, traj, sc):
+        """Scaled deviations of the returned trajectory from its equalities."""
+        return np.zeros(0)
+
+    def _structure(self):
+        """What besides the common parts makes two builds differ."""
+        return ()
+
+    def _waypoint_times(self, traj):
+        return None
+
+    # -- the base transcription, for the user hooks -----------------------------------
+    def _base_transcription(self):
+        if self._base is None:
+            self._base = self._new_transcription(1)
+        return self._base
+
+    def _new_transcription(self, hull_splits):
+        d = None if self.timing == FREE else self._d_ref()
+        return Transcription(self.n, self.m, self.timing, d, hull_splits)
+
+    def _as_user_function(self, expr):
+        tr = self._base_transcription()
+        if isinstance(expr, ca.SX):
+            raise TypeError("`expr` must be a casadi.MX expression of this problem's "
+                            "variables (from position(), velocity(), ...), not SX.")
+        if not isinstance(expr, ca.MX):
+            try:
+                expr = ca.MX(ca.DM(np.asarray(expr, dtype=float)))
+            except (TypeError, ValueError, NotImplementedError, RuntimeError):
+                raise TypeError("`expr` must be a CasADi expression of this problem's "
+                                "variables (from position(), velocity(), ...).") from None
+        known = {v.name() for v in ca.symvar(ca.vertcat(tr.w, tr.p))}
+        used = ca.symvar(expr)
+        foreign = sorted({v.name() for v in used} - known)
+        if foreign or any(not (ca.is_equal(v, tr.w) or ca.is_equal(v, tr.p)) for v in used):
+            raise ValueError(f"`expr` uses CasADi symbols that are not this problem's "
+                             f"variables or parameters: {foreign[:5] or '(other symbols)'}.")
+        return ca.Function("jk_user", [tr.w, tr.p], [expr])
+
+    # -- building ------------------------------------------------------------------------
+    def initial_refinement(self, settings):
+        """What the first solve bounds at sample instants and on hull intervals: torque
+        at the nodes and ``torque_samples`` instants inside each interval; the position
+        and velocity hulls of every interval (or, for :attr:`lazy_hull` problems, of
+        none yet: the rounds add the intervals where the check finds them exceeded)."""
+        if any(k.needs_robot for k in self.kinds):
+            k = settings.torque_samples
+            frac = np.arange(k + 1) / (k + 1)
+            ni = self.n - 1
+            samples = (np.r_[np.repeat(np.arange(ni), k + 1), ni - 1],
+                       np.r_[np.tile(frac, ni), 1.0])
+        else:
+            samples = (np.zeros(0, dtype=int), np.zeros(0))
+        hull = {}
+        if self.lazy_hull:
+            hull = {k.name: np.zeros(0, dtype=int) for k in self.kinds
+                    if type(k).violating_intervals is not LimitKind.violating_intervals}
+        return Refinement(samples, hull)
+
+    def refine(self, ref, chk, traj, bad, settings, spread=0.05):
+        """The next round's :class:`Refinement` for the limits named in ``bad``, or
+        ``None`` when nothing more can be added: the polished torque-peak instants and
+        their neighbours at ``spread`` of the interval on either side (the peak moves a
+        little when the solve bounds it), and the intervals whose hulls were exceeded."""
+        idx, fr = ref.samples
+        hull = dict(ref.hull)
+        added = False
+        for kind in self.kinds:
+            if not set(kind.keys) & set(bad):
+                continue
+            if kind.needs_robot:
+                if chk.torque_instants.size == 0:
+                    return None
+                i, f = locate(traj.x, chk.torque_instants)
+                f = np.concatenate([f, np.clip(f - spread, 0, 1), np.clip(f + spread, 0, 1)])
+                both = np.unique(np.r_[np.c_[idx, fr], np.c_[np.tile(i, 3), f]], axis=0)
+                idx, fr = both[:, 0].astype(int), both[:, 1]
+                added = True
+            elif hull.get(kind.name) is not None:
+                ev = Evaluation(traj)
+                new = kind.violating_intervals(ev, RTOL)
+                if new is None or np.all(np.isin(new, hull[kind.name])):
+                    return None
+                hull[kind.name] = np.union1d(hull[kind.name], new)
+                added = True
+            else:
+                return None
+        return Refinement((idx, fr), hull) if added else None
+
+    def _dynamics_digest(self):
+        if self._digest is None:
+            self._digest = "" if self._rnea is None else hashlib.sha256(
+                self._rnea.serialize().encode()).hexdigest()
+        return self._digest
+
+    def _key(self, spec, settings, ref, hull):
+        d = b"" if self.timing == FREE else np.asarray(self._d_ref()).tobytes()
+        user = "|".join(f.serialize() for f, _, _ in self._user_g)
+        user += "#" + "|".join(f.serialize() for f in self._user_f)
+        return (type(self).__name__, self.n, self.m, self.timing, hashlib.sha256(d).digest(),
+                hull, tuple(k.name for k in self.kinds), ref.key(), self._structure(),
+                hashlib.sha256(user.encode()).digest(),
+                self._dynamics_digest(), spec.key)
+
+    def built(self, spec, settings, ref):
+        """The solver for this structure from the process's cache (built on a miss):
+        ``(Built, lock, built_now)``."""
+        hull = settings.hull_splits or self.default_hull_splits
+        key = self._key(spec, settings, ref, hull)
+        return BUILT.get(key, lambda: self._build(spec, hull, ref))
+
+    def _build(self, spec, hull, ref):
+        tr, f, user_rows, torque_kind = self._transcribe(hull, ref, spec.nlp)
+        rest = list(tr.blocks)
+        built = None
+        if torque_kind is not None:
+            torque_kind.transcribe(tr)
+            from .torque import compiled_solver
+
+            with solver_errors(spec):
+                solver = compiled_solver(tr, f, rest, tr.blocks[-1], spec, self._label())
+            if solver is not None:
+                built = Built(solver, tr, user_rows)
+        if built is None:
+            w, p, g = tr.w, tr.p, tr.g()
+            if self.timing != FREE:
+                # expanded to SX: evaluations become negligible and a QP shows itself; free
+                # durations keep the mapped MX graph, whose derivatives build in O(1)
+                fg = ca.Function("jk_fg", [w, p], [f, g]).expand()
+                w, p = fg.sx_in()
+                f, g = fg(w, p)
+            qp = (torque_kind is None and self.timing == FIXED
+                  and bool(ca.is_linear(g, w)) and bool(ca.is_linear(ca.gradient(f, w), w)))
+            with solver_errors(spec):
+                solver = spec.build({"x": w, "p": p, "f": f, "g": g}, qp)
+            built = Built(solver, tr, user_rows)
+        if self._user_g:
+            built.user_fn = ca.Function("jk_user_rows", [tr.w, tr.p], [ca.vertcat(
+                *[ca.vec(b.expr) for b in tr.blocks if b.kind == "user"])])
+        return built
+
+    def _label(self):
+        return getattr(self._model, "name", None) or "the robot"
+
+    def _transcribe(self, hull, ref, nlp=True):
+        """The transcription with every block but torque, the objective, the user rows'
+        bounds, and the torque kind (transcribed last by the caller)."""
+        tr = self._new_transcription(hull)
+        tr.dynamics = self._rnea
+        tr.torque_samples = ref.samples
+        tr.hull_intervals = dict(ref.hull)
+        tr.torque_expression = lambda q, v, a: self._torque_expression(tr, q, v, a)
+        torque_kind = None
+        for kind in self.kinds:
+            if kind.needs_robot:
+                torque_kind = kind
+                continue
+            kind.transcribe(tr)
+        tr.fixed_vars = []
+        for what, nodes in self._fixed_nodes():
+            order = "qva".index(what)
+            # fixed values are equal bounds, except where they scale with a variable time
+            # scale, and for the QP plugins (ProxQP treats equal bounds as two
+            # inequalities and loses them; rows are exact equalities for every plugin)
+            if (self.timing == SCALED and order) or not nlp:
+                X = {"q": tr.q, "v": tr.v, "a": tr.a}[what]
+                tr.add_block("fixed", what, X[:, list(nodes)] / tr.s**order, order,
+                             fix=(what, tuple(nodes)))
+            else:
+                tr.fixed_vars.append((what, tuple(nodes)))
+        self._extra_blocks(tr)
+        user_rows = []
+        for fn, lo, hi in self._user_g:
+            expr = fn(tr.w, tr.p)
+            tr.add_block("user", "rows", ca.reshape(expr, 1, -1), None)
+            user_rows.append((lo, hi))
+        f = self._objective(tr)
+        for fn in self._user_f:
+            f = f + tr.param("ku") * fn(tr.w, tr.p)
+        return tr, f, user_rows, torque_kind
+
+    def _torque_expression(self, tr, q, v, a):
+        """Real joint torques (m, K) at states (clock units) through the mapped RNEA."""
+        N = q.shape[1]
+        tau = self._rnea.map(N)(tr.real(q, 0), tr.real(v, 1), tr.real(a, 2))
+        return tau
+
+    # -- the numbers of one solve ----------------------------------------------------------
+    def numbers(self, built, settings, scaling=None):
+        """The numeric inputs of one solver call (:class:`Numbers`), in the units of
+        ``scaling`` (by default the problem's own)."""
+        sc = self._scaling(settings) if scaling is None else scaling
+        tr = built.tr
+        kinds = {k.name: k for k in self.kinds}
+        for k in self.kinds:
+            if k.needs_robot:
+                k.margin = settings.torque_margin
+        lbx = np.full(tr.n_w, -np.inf)
+        ubx = np.full(tr.n_w, np.inf)
+        for kind, tag, idx, order in tr.var_bounds:
+            lo, hi = scaled_bounds(order, *kinds[kind].real_bounds(tag), sc.c, sc.r, sc.T0)
+            lbx[idx] = np.maximum(lbx[idx], lo[:, None])
+            ubx[idx] = np.minimum(ubx[idx], hi[:, None])
+        if self.timing == FREE:
+            lbx[tr.index("d")] = 1e-6 / (self.n - 1)
+        if self.timing == SCALED:
+            lbx[tr.index("s")] = 1e-6
+        fixed = self._fixed_values()
+        for what, nodes in tr.fixed_vars:
+            idx = tr.index(what, list(nodes))
+            lbx[idx] = ubx[idx] = sc.scale(np.atleast_2d(fixed[what, nodes]), "qva".index(what)).T
+        lbg = [np.zeros(3 * self.m * (self.n - 1))]
+        ubg = [np.zeros(3 * self.m * (self.n - 1))]
+        users = iter(built.user_rows)
+        for block in tr.blocks:
+            K = block.expr.shape[1]
+            if block.kind == "user":
+                lo, hi = next(users)
+            elif block.kind == "fixed":
+                lo = hi = sc.scale(np.atleast_2d(fixed[block.meta["fix"]]), block.order).ravel()
+            elif block.kind in kinds:
+                lo, hi = scaled_bounds(block.order, *kinds[block.kind].real_bounds(block.tag),
+                                       sc.c, sc.r, sc.T0)
+                lo, hi = np.tile(lo, K), np.tile(hi, K)
+            else:
+                lo, hi = self._extra_bounds(block, sc)
+            lbg.append(np.broadcast_to(lo, (block.size,)).ravel())
+            ubg.append(np.broadcast_to(hi, (block.size,)).ravel())
+        p = tr.pack_params(c=sc.c, r=sc.r, T0=sc.T0, wn=sc.wn, kt=sc.kt, ku=sc.ku)
+        inputs = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": np.concatenate(lbg),
+                  "ubg": np.concatenate(ubg)}
+        return Numbers(inputs, sc)
+
+    def initial_guess(self, built, numbers, settings):
+        tr, sc = built.tr, numbers.scaling
+        lbx, ubx = numbers.inputs["lbx"], numbers.inputs["ubx"]
+        if settings.warm_start:
+            guess = self._guess(settings, sc)
+            t = guess.x
+            vals = [np.atleast_2d(guess(t, nu).T).T for nu in range(3)]
+            c = guess.c if guess.c.ndim == 3 else guess.c[..., None]
+            q, v, a = (sc.scale(vals[nu].reshape(self.n, self.m), nu) for nu in range(3))
+            u = sc.scale(6.0 * c[0].reshape(self.n - 1, self.m), 3)
+            d = np.diff(t) / sc.T0
+            x0 = tr.pack(q, v, a, u, d, 1.0)
+        else:
+            x0 = np.zeros(tr.n_w)
+            if self.timing == FREE:
+                x0[tr.index("d")] = np.diff(self._guess(settings, sc).x) / sc.T0
+            if self.timing == SCALED:
+                x0[-1] = 1.0
+        # start within the bounds (a guess on the boundary of a fixed value is exact)
+        return np.clip(x0, lbx, ubx)
+
+    # -- after a solve ---------------------------------------------------------------------
+    def decode(self, built, numbers, x):
+        tr, sc = built.tr, numbers.scaling
+        q = sc.c + sc.r * tr.unpack(x)[0]
+        t = self._times(tr, x, sc)
+        v1, vn = self._end_velocities()
+        if self._scalar:
+            return ClampedCubicSpline(t, q[:, 0], v1[0], vn[0])
+        # the solver's relations hold to its tolerance: rebuilding the accelerations
+        # from the nodes makes the trajectory an exact C2 spline
+        return ClampedCubicSpline(t, q, v1, vn)
+
+    def check(self, built, numbers, x, traj, settings):
+        chk = check(traj, self.kinds, self.m, self._dynamics, settings.check_density)
+        if built.user_fn is not None:
+            vals = np.asarray(built.user_fn(x, numbers.inputs["p"])).ravel()
+            lo = np.concatenate([np.ravel(b[0]) for b in built.user_rows])
+            hi = np.concatenate([np.ravel(b[1]) for b in built.user_rows])
+            over = np.maximum(lo - vals, vals - hi)
+            scale = np.maximum(1.0, np.maximum(np.where(np.isfinite(lo), np.abs(lo), 0),
+                                               np.where(np.isfinite(hi), np.abs(hi), 0)))
+            chk.ratios["constraints"] = float(1.0 + max(0.0, np.max(over / scale)))
+        dev = self._equality_residuals(traj, numbers.scaling)
+        if dev.size:
+            chk.ratios["equalities"] = float(1.0 + np.max(dev) / EQ_TOL * 1e-6)
+        return chk
+
+    def solution(self, traj, chk, res, stats, status, rounds, elapsed, built_time, spec,
+                 method, numbers):
+        names = None
+        if self._model is not None:
+            names = tuple(self._model.names[i] for i in range(1, self._model.njoints))
+        return Solution(
+            trajectory=traj, jerk_cost=traj.jerk_cost,
+            objective=float(res["f"]) * numbers.scaling.F0, status=status,
+            iterations=stats.get("iter_count"), solve_time=elapsed, build_time=built_time,
+            stats=stats, check=chk, refinements=rounds, method=method, solver=spec.name,
+            waypoint_times=self._waypoint_times(traj), joint_names=names,
+            dynamics=self._dynamics)
+
+    def precheck(self):
+        ctx = self._precheck_context()
+        if self._dynamics is not None:
+            ctx.dynamics = self._dynamics.at
+        for kind in self.kinds:
+            kind.precheck(ctx)
+
+    # -- pickling: the problem's data travels, never built CasADi objects ----------------
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_base"] = None
+        state["_user_g"] = [(f.serialize(), lo, hi) for f, lo, hi in self._user_g]
+        state["_user_f"] = [f.serialize() for f in self._user_f]
+        state["_rnea"] = None if self._rnea is None else self._rnea.serialize()
+        return state
+
+    def __setstate__(self, state):
+        state = dict(state)
+        state["_user_g"] = [(ca.Function.deserialize(f), lo, hi) for f, lo, hi in
+                            state["_user_g"]]
+        state["_user_f"] = [ca.Function.deserialize(f) for f in state["_user_f"]]
+        if state["_rnea"] is not None:
+            state["_rnea"] = ca.Function.deserialize(state["_rnea"])
+        self.__dict__.update(state)
+
+
+def precheck_points(named):
+    """Precheck points from ``{name: (n_dof,) array}``."""
+    return [(k, np.asarray(v, dtype=float)) for k, v in named.items() if v is not None]
+
+
+__all__ += ["precheck_points", "Precheck", "scale_positions"]
