@@ -171,15 +171,16 @@ def throughput(quick=False):
         reuse = timeit(lambda p=p, q0=q0, q1=q1, buf=buf: p.nodes(q0, q1, out=buf),
                        budget=1.0, warmup=2)
         gemm_t = timeit(gemm, budget=1.0, warmup=2)
-        dropped = timeit(lambda p=p, q0=q0, q1=q1: p.nodes(q0, q1), budget=1.0)
-        held = [None]  # each result kept until the next call has returned: new memory
-        kept = timeit(lambda p=p, q0=q0, q1=q1, held=held: held.__setitem__(0, p.nodes(q0, q1)),
+        # a plain loop, ``for ...: q, a = p.nodes(q0, q1)``: each result is held until
+        # the next call has returned, and (from 32 MiB) every call gets new memory
+        held = [None]
+        loop = timeit(lambda p=p, q0=q0, q1=q1, held=held: held.__setitem__(0, p.nodes(q0, q1)),
                       budget=1.0)
         held[0] = None
         fill = timeit(lambda buf=buf: buf.fill(1.0), budget=0.5)
         touch = timeit(lambda shape=buf.shape: _touch_new(shape), budget=0.5)
         out.append({"n": n, "batch": batch, "bytes": buf.nbytes, "reuse": batch / reuse,
-                    "dropped": batch / dropped, "kept": batch / kept, "gemm": batch / gemm_t,
+                    "loop": batch / loop, "gemm": batch / gemm_t,
                     "speedup": gemm_t / reuse, "fill": batch / fill, "touch": batch / touch})
     try:
         one = timeit(_ruckig_calc(np.zeros(6), np.ones(6)), budget=0.5)
@@ -253,13 +254,13 @@ def markdown(res) -> str:
             "`calculate`."]
     th = res["throughput"]
     rows = [[r["n"], r["batch"], f"{r['bytes'] / 2**20:.0f} MiB", f"{r['reuse']:.3g}",
-             f"{r['dropped']:.3g}", f"{r['kept']:.3g}", f"{r['gemm']:.3g}",
+             f"{r['loop']:.3g}", f"{r['gemm']:.3g}",
              fmt_ratio(r["speedup"]), f"{r['fill']:.3g}", f"{r['touch']:.3g}"]
             for r in th["rows"]]
     out += ["", "## Batch throughput of `JerkPlanner.nodes` (six-joint trajectories per second)",
             "", md_table(["n", "batch", "output per batch", "`out=` buffer",
-                          "new arrays, each dropped", "new arrays, each kept",
-                          "numpy GEMM, `out=`", "kernel / GEMM", "ordinary-store fill",
+                          "plain loop (new memory each call)", "numpy GEMM, `out=`",
+                          "kernel / GEMM", "ordinary-store fill",
                           "new memory, one write per page"], rows), "",
             "Outputs of 32 MiB and more are written by the compiled streaming kernel "
             "(`_nodes_kernel.c`: streaming stores, split across the cores), smaller ones by "
@@ -268,10 +269,10 @@ def markdown(res) -> str:
             "MiB the two are the same route and their ratio is noise). A GEMM writes with "
             "ordinary stores, which read every cache line first: once the output outgrows the"
             " cache it cannot beat the ordinary-store fill of an array of the same size. "
-            "\"Each dropped\" is a plain loop that lets go of each batch before the next call: "
-            "the planner then reuses its own output. \"Each kept\" holds every batch until the "
-            "next has been computed, so every call gets new memory from the system, one page "
-            "fault per 4 KiB: the last column is that cost alone. "
+            "The plain loop, `for ...: q, a = planner.nodes(q0, q1)`, holds each batch until "
+            "the next has been computed, so every call gets new memory from the system, one "
+            "page fault per 4 KiB (except below 32 MiB, where glibc may hand back a batch freed "
+            "earlier): the last column is that cost alone. "
             + (f"Ruckig's `calculate` called in a loop: {th['ruckig_loop']:.3g} "
                "trajectories per second." if th["ruckig_loop"] else "")]
     goal = [r for r in th["rows"] if r["n"] == 101 and r["batch"] == 10**4]
@@ -279,8 +280,8 @@ def markdown(res) -> str:
         g = goal[0]
         out += ["", "**Goal, at least 10^6 six-joint trajectories per second in batches of "
                 f"10^4 (n = 101):** {g['reuse']:.3g}/s with a reused buffer, "
-                f"{g['dropped']:.3g}/s in a plain loop; {g['kept']:.3g}/s when every batch "
-                f"is kept, where new memory alone allows {g['touch']:.3g}/s."]
+                f"{g['loop']:.3g}/s in a plain loop, which gets new memory every call (new "
+                f"memory alone allows {g['touch']:.3g}/s)."]
     return "\n".join(out)
 
 

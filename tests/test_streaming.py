@@ -1,7 +1,7 @@
 """The streaming kernel behind large batches of JerkPlanner.nodes: equal to numpy's GEMM
 on every path (AVX2 and portable loop, split across threads, misaligned buffers, fixed
-end accelerations), never used where it would be wrong, and the output recycling never
-overwrites what a caller still holds."""
+end accelerations), never used where it would be wrong, and every call without `out=`
+returns new memory."""
 
 import multiprocessing
 import pickle
@@ -33,10 +33,8 @@ def case(rng, rows, cols, m=None):
 
 @pytest.fixture
 def small_threshold(monkeypatch):
-    """Send small outputs through the kernel and the recycling, so that the tests
-    stay quick."""
+    """Send small outputs through the kernel, so that the tests stay quick."""
     monkeypatch.setattr(_streaming, "STREAM_BYTES", 0)
-    monkeypatch.setattr(_streaming, "RECYCLE_MIN", 0)
 
 
 @needs_cc
@@ -140,23 +138,16 @@ def test_planner_nodes_same_with_and_without_the_kernel(rng, small_threshold, ac
     np.testing.assert_allclose(fast[1][2, 1], ref.accelerations, atol=1e-10)
 
 
-def test_recycled_output_never_overwrites_what_the_caller_holds(rng, small_threshold):
+def test_nodes_without_out_returns_new_memory_every_call(rng, small_threshold):
+    """No hidden reuse: the planner keeps no part of a result, so no later call can
+    overwrite one."""
     p = JerkPlanner(np.linspace(0.0, 1.0, 21))
     q0, q1 = rng.normal(size=(2, 8, 6))
     held_q, held_a = p.nodes(q0, q1)
     keep = held_q.copy()
-    q, a = p.nodes(q1, q0)  # the first result is alive: new memory
+    q, a = p.nodes(q1, q0)
     assert not np.shares_memory(q, held_q)
     np.testing.assert_array_equal(held_q, keep)
-    del held_q, held_a
-    address = q.base.ctypes.data if q.base is not None else q.ctypes.data
-    del q, a
-    q, _ = p.nodes(q0, q1)  # nothing of the last output is held: it is reused
-    assert (q.base if q.base is not None else q).ctypes.data == address
-    np.testing.assert_array_equal(q, keep)
-    q2, _ = p.nodes(q0[:4], q1[:4])  # another shape: new memory, the held one intact
-    assert not np.shares_memory(q, q2)
-    np.testing.assert_array_equal(q, keep)
-    clone = pickle.loads(pickle.dumps(p))  # the scratch buffer is not pickled
-    assert "_spare" not in clone.__dict__
+    assert set(vars(p)) == set(vars(JerkPlanner(p.times)))  # the planner keeps nothing
+    clone = pickle.loads(pickle.dumps(p))  # and pickles as it was built
     np.testing.assert_array_equal(clone.nodes(q0, q1)[0], keep)

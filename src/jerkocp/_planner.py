@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 
@@ -13,17 +12,6 @@ from ._spline import ClampedCubicSpline
 from ._validation import as_array, as_joint_values, as_times
 
 __all__ = ["JerkPlanner"]
-
-
-# ----------------------------------------------------------------------------------------
-def _local_refs():
-    """What ``sys.getrefcount`` says of an array held by one local variable only (2 up to
-    CPython 3.13; newer interpreters may count the argument differently)."""
-    local = np.empty(1)
-    return sys.getrefcount(local)
-
-
-_LOCAL_REFS = _local_refs()
 
 
 class JerkPlanner:
@@ -190,9 +178,7 @@ class JerkPlanner:
             to call: large batches then skip the allocation (and its page faults),
             which otherwise costs as much as the computation. The results are views
             of it and are overwritten by the next call that passes it. Without it
-            the results are new, except that the planner reuses its own previous
-            output of 32 to 256 MiB once the caller holds no view of it any more
-            (it keeps that one array until its next call or its deletion).
+            every call returns new memory.
 
         Returns
         -------
@@ -222,7 +208,7 @@ class JerkPlanner:
         for k, arr in enumerate(arrays):
             x[..., k] = arr
         if out is None:
-            out = self._output(shape + (2 * n,))
+            out = np.empty(shape + (2 * n,))
         elif (type(out) is not np.ndarray or out.shape != shape + (2 * n,)
               or out.dtype != np.float64 or not out.flags.c_contiguous):
             raise ValueError(
@@ -239,31 +225,6 @@ class JerkPlanner:
         if shape:
             pos, acc = pos.swapaxes(-1, -2), acc.swapaxes(-1, -2)
         return pos, acc
-
-    def _output(self, full):
-        """A new output array, or the previous call's once its caller holds no part of it.
-
-        Fresh memory of a large batch costs a page fault per 4 KiB, as much as the
-        computation; so the planner keeps its last output of 32 to 256 MiB
-        (``_streaming.RECYCLE_MIN``, ``RECYCLE_MAX``) and reuses it when no view of
-        it is alive any more (its reference count says so): a loop that consumes
-        each batch before asking for the next then runs as fast as with ``out=``,
-        and nothing a caller still holds is ever overwritten.
-        """
-        nbytes = 8 * math.prod(full)
-        if not _streaming.RECYCLE_MIN <= nbytes <= _streaming.RECYCLE_MAX:
-            return np.empty(full)
-        spare = self.__dict__.pop("_spare", None)  # atomic: no two calls share it
-        # any view of it alive adds a reference to the count of a bare local
-        if spare is None or spare.shape != full or sys.getrefcount(spare) > _LOCAL_REFS:
-            spare = np.empty(full)
-        self._spare = spare
-        return spare
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state.pop("_spare", None)  # a scratch buffer, not part of the planner
-        return state
 
     def empty_nodes(self, shape):
         """A reusable output buffer for :meth:`nodes` on boundary data of ``shape``

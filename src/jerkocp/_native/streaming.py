@@ -29,7 +29,7 @@ import numpy as np
 
 from .compile import cache_dir, compile_shared
 
-__all__ = ["affine_rows", "disabled", "STREAM_BYTES", "RECYCLE_MIN", "RECYCLE_MAX"]
+__all__ = ["affine_rows", "disabled", "STREAM_BYTES"]
 
 #: outputs at least this large go through the kernel, split across the cores. Smaller
 #: ones usually stay in the last-level cache between calls, where ordinary stores are
@@ -38,10 +38,6 @@ __all__ = ["affine_rows", "disabled", "STREAM_BYTES", "RECYCLE_MIN", "RECYCLE_MA
 #: MiB; at 38-47 MiB the kernel 2x ahead with the machine loaded, GEMM 1.2x ahead idle;
 #: the kernel 1.8-4x ahead from 65 MiB.
 STREAM_BYTES = 32 << 20
-#: ``JerkPlanner.nodes`` recycles its own outputs between these sizes (see ``_output``):
-#: from the size at which glibc maps every allocation afresh up to a bound on the memory
-#: a planner keeps after its caller has let go of a batch
-RECYCLE_MIN, RECYCLE_MAX = 32 << 20, 256 << 20
 
 _SOURCE = Path(__file__).with_name("nodes_kernel.c")
 _LOCK = threading.Lock()
