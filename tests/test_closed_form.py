@@ -136,6 +136,18 @@ def test_via_points_hit_anywhere(rng):
     np.testing.assert_allclose(same.jerk_cost, free.jerk_cost, rtol=1e-10)
 
 
+def test_via_point_whose_time_rounds_to_the_end():
+    """A via time one ulp before the end whose normalised time rounds to exactly 1 (the
+    case the end conditions' own formula once served): the general interval means
+    give the end condition again, so a consistent via point changes nothing."""
+    t = np.linspace(-1.0, 1.0, 11)
+    tv = np.nextafter(1.0, 0.0)
+    assert (tv - t[0]) / (t[-1] - t[0]) == 1.0
+    free = minimize_jerk(t, 0.2, 0.8)
+    same = minimize_jerk(t, 0.2, 0.8, via=[(tv, 0.8)])
+    np.testing.assert_allclose(same.c, free.c, rtol=0, atol=1e-13)
+
+
 def test_planner_equals_minimize_jerk(rng):
     t = random_grid(rng, 101)
     for a in [(None, None), (0.0, 0.0), ([0.1, -0.2, 0.3], None), (None, 1.0)]:

@@ -28,24 +28,9 @@ def _kernel_means(s, hn, tau, order):
 
     Written as ``(d / h) * sum_j a^j b^(order-j) / (order+1)!`` with ``a, b`` the
     clipped distances from ``tau`` back to the interval ends and ``d = a - b``, so that
-    no cancellation occurs for short steps.
+    no cancellation occurs for short steps. Used for via points; the end conditions
+    (``tau = 1``) are built in ``_Projection.__init__`` directly.
     """
-    if tau >= 1.0:  # the end conditions: every interval lies wholly before tau
-        a = 1.0 - s[:-1]
-        b = 1.0 - s[1:]
-        if order == 0:
-            return np.ones_like(a)
-        if order == 1:
-            a += b
-            a *= 0.5
-            return a
-        out = a * a
-        a *= b
-        out += a
-        b *= b
-        out += b
-        out *= 1.0 / 6.0
-        return out
     a = np.clip(tau - s[:-1], 0.0, None)
     d = np.minimum(hn, a)
     b = a - d
