@@ -246,3 +246,160 @@ def test_planner_nodes_into_a_reused_buffer(rng):
     assert np.shares_memory(q, buf)
     with pytest.raises(ValueError, match="`out`"):
         p.nodes(q0, q1, out=p.empty_nodes((4, 2)))
+
+
+def _assert_rel(got, ref, rtol=1e-12):
+    """Equal to ``rtol`` relative to the largest entry of ``ref``."""
+    np.testing.assert_allclose(got, ref, rtol=0, atol=rtol * np.abs(ref).max())
+
+
+# which ends the planner constrains, and its default values (None: free)
+MOVING = [(0.0, None), (None, 0.0), (0.0, 0.0), (0.4, -0.7), ([0.3, 0.0, -0.2], None)]
+
+
+@pytest.mark.parametrize("fixed", MOVING)
+@pytest.mark.parametrize("n", [4, 11, 101])
+def test_planner_per_call_accelerations_equal_minimize_jerk(rng, fixed, n):
+    """Moving starts (and ends): the accelerations a call passes, else the planner's
+    defaults, give minimize_jerk's optimum with those accelerations, for plan() and
+    nodes(), per joint or one value for all."""
+    t = random_grid(rng, n)
+    p = JerkPlanner(t, *fixed)
+    names = [k for k, d in zip(("a_start", "a_end"), fixed, strict=True) if d is not None]
+    q0, q1, v0, v1, a0, a1 = (rng.normal(size=3) for _ in range(6))
+    calls = [{}]  # the defaults
+    calls += [{k: v} for k, v in zip(("a_start", "a_end"), (a0, a1), strict=True)
+              if k in names]  # one given (the other, if fixed, its default)
+    calls += [{k: v for k, v in zip(("a_start", "a_end"), (a0, a1), strict=True)
+               if k in names}]  # every fixed one given
+    calls += [{k: -1.5 for k in names}]  # a scalar for every joint
+    for given in calls:
+        acc = {k: given.get(k, d) for k, d in zip(("a_start", "a_end"), fixed, strict=True)}
+        ref = minimize_jerk(t, q0, q1, v0, v1, **acc)
+        s = p.plan(q0, q1, v0, v1, **given)
+        for row in range(4):  # each coefficient (jerk ... position) to its own scale
+            _assert_rel(s.c[row], ref.c[row])
+        for k, tk in (("a_start", t[0]), ("a_end", t[-1])):
+            if acc[k] is not None:
+                np.testing.assert_allclose(s(tk, 2), np.broadcast_to(acc[k], (3,)),
+                                           rtol=1e-12, atol=1e-12)
+        q, a = p.nodes(q0, q1, v0, v1, **given)
+        _assert_rel(q, ref.positions)
+        _assert_rel(a, ref.accelerations)
+        if acc["a_start"] is not None or acc["a_end"] is not None:
+            # rest to rest with these accelerations (plan's shortest path when none given)
+            ref0 = minimize_jerk(t, q0, q1, 0.0, 0.0, **acc)
+            _assert_rel(p.plan(q0, q1, **given).c, ref0.c)
+
+
+@pytest.mark.parametrize("fixed", [(0.0, None), (None, 0.0), (0.0, 0.0)])
+def test_planner_scalar_plans_with_per_call_accelerations(rng, fixed):
+    t = random_grid(rng, 21)
+    p = JerkPlanner(t, *fixed)
+    given = {k: 0.8 for k, d in zip(("a_start", "a_end"), fixed, strict=True) if d is not None}
+    ref = minimize_jerk(t, 0.2, -0.5, 0.3, 0.1, **{**dict(zip(("a_start", "a_end"), fixed,
+                                                             strict=True)), **given})
+    s = p.plan(0.2, -0.5, 0.3, 0.1, **given)
+    assert s.c.shape == (4, 20) and isinstance(s.jerk_cost, float)
+    _assert_rel(s.c, ref.c)
+    q, a = p.nodes(0.2, -0.5, 0.3, 0.1, **given)
+    assert q.shape == a.shape == (21,)
+    _assert_rel(q, ref.positions)
+    _assert_rel(a, ref.accelerations)
+
+
+@pytest.mark.parametrize("fixed", [(0.0, None), (0.0, 0.0), (None, 0.0)])
+def test_planner_nodes_per_row_accelerations(rng, fixed):
+    """A batch where every trajectory starts (or ends) moving differently: the
+    accelerations broadcast like the other boundary data, per row and joint."""
+    t = random_grid(rng, 31)
+    p = JerkPlanner(t, *fixed)
+    names = [k for k, d in zip(("a_start", "a_end"), fixed, strict=True) if d is not None]
+    q0 = rng.normal(size=(5, 4, 3))
+    q1 = rng.normal(size=(3,))  # one goal for all
+    v0 = rng.normal(size=(5, 1, 3))
+    acc = {"a_start": rng.normal(size=(5, 4, 3)), "a_end": rng.normal(size=(4, 1))}
+    given = {k: acc[k] for k in names}
+    q, a = p.nodes(q0, q1, v0, 0.0, **given)
+    assert q.shape == a.shape == (5, 4, 31, 3)
+    for i, j in [(0, 0), (2, 1), (4, 3)]:
+        kw = {k: np.broadcast_to(given[k], (5, 4, 3))[i, j] if k in given else d
+              for k, d in zip(("a_start", "a_end"), fixed, strict=True)}
+        ref = minimize_jerk(t, q0[i, j], q1, v0[i, 0], 0.0, **kw)
+        _assert_rel(q[i, j], ref.positions)
+        _assert_rel(a[i, j], ref.accelerations)
+        for k, node in (("a_start", 0), ("a_end", -1)):
+            if kw[k] is not None:
+                np.testing.assert_allclose(a[i, j, node], np.broadcast_to(kw[k], (3,)),
+                                           rtol=1e-12, atol=1e-12)
+
+
+def test_planner_accelerations_of_a_free_end_are_refused():
+    free = JerkPlanner(np.linspace(0.0, 1.0, 11))
+    for call in (free.plan, free.nodes):
+        for name in ("a_start", "a_end"):
+            with pytest.raises(ValueError, match=f"`{name}`.*free.*JerkPlanner"):
+                call(np.zeros(2), np.ones(2), **{name: 0.0})
+            with pytest.raises(ValueError, match=f"`{name}`"):
+                call(0.0, 1.0, **{name: np.zeros(2)})
+    start_only = JerkPlanner(np.linspace(0.0, 1.0, 11), a_start=0.0)
+    start_only.plan(0.0, 1.0, a_start=0.5)  # fine
+    with pytest.raises(ValueError, match="`a_end`.*end acceleration free"):
+        start_only.plan(0.0, 1.0, a_start=0.5, a_end=0.0)
+    with pytest.raises(ValueError, match="`a_end`"):
+        start_only.nodes(np.zeros((3, 2)), 1.0, a_end=np.zeros((3, 2)))
+
+
+def test_planner_incorrect_per_call_accelerations():
+    p = JerkPlanner(np.linspace(0.0, 1.0, 11), a_start=0.0, a_end=0.0)
+    with pytest.raises(ValueError, match="`a_start`.*finite"):
+        p.plan(np.zeros(2), np.ones(2), a_start=np.array([0.0, np.nan]))
+    with pytest.raises(ValueError, match="`a_end`.*finite"):
+        p.nodes(np.zeros(2), np.ones(2), a_end=np.inf)
+    with pytest.raises(ValueError, match="`a_end` has 3 joints"):
+        p.plan(np.zeros(2), np.ones(2), a_end=np.zeros(3))
+    with pytest.raises(ValueError, match="`a_start`.*broadcast"):
+        p.nodes(np.zeros((4, 2)), np.ones((4, 2)), a_start=np.zeros((3, 2)))
+    with pytest.raises(TypeError, match="`a_start`"):
+        p.plan(0.0, 1.0, a_start="x")
+    per_joint = JerkPlanner(np.linspace(0.0, 1.0, 11), a_start=[0.0, 0.0])
+    with pytest.raises(ValueError, match="`a_start` has 3 joints"):
+        per_joint.plan(np.zeros(2), np.ones(2), a_start=np.zeros(3))
+    with pytest.raises(ValueError, match="2 joints"):
+        per_joint.nodes(np.zeros((4, 3)), 1.0, a_start=0.0)
+    # a scalar for a per-joint planner is that value for each of its joints
+    s = per_joint.plan(0.0, 1.0, a_start=0.25)
+    assert s.c.shape == (4, 10, 2)
+    np.testing.assert_allclose(s(0.0, 2), [0.25, 0.25], atol=1e-12)
+
+
+def test_planner_fast_paths_refuse_what_the_slow_path_refuses():
+    """plan()'s fast paths check finiteness with one sum: infs that cancel, or an inf
+    beside zeros, still fall through to the checks that name the argument, with no
+    floating-point warning on the way (the suite turns those into errors)."""
+    p = JerkPlanner(np.linspace(0.0, 1.0, 11))
+    with pytest.raises(ValueError, match="`q_start`.*finite"):
+        p.plan(np.array([np.inf, 1.0]), np.array([0.0, 0.0]))
+    with pytest.raises(ValueError, match="`q_start`.*finite"):
+        p.plan(np.array([np.inf, -np.inf]), np.array([1.0, -1.0]))
+    with pytest.raises(ValueError, match="`q_end`.*finite"):
+        p.plan(np.zeros(2), np.array([1.0, np.nan]))
+    with pytest.raises(ValueError, match="`v_end`.*finite"):
+        p.plan(np.zeros(2), np.ones(2), np.zeros(2), np.array([np.inf, -np.inf]))
+    with pytest.raises(ValueError, match="`q_start`.*finite"):
+        p.plan(np.inf, -np.inf)
+    moving = JerkPlanner(np.linspace(0.0, 1.0, 11), a_start=0.0)
+    with pytest.raises(ValueError, match="`a_start`.*finite"):
+        moving.plan(np.zeros(2), np.ones(2), a_start=np.array([np.inf, -np.inf]))
+
+
+def test_planner_with_fixed_accelerations_pickles(rng):
+    import pickle
+
+    p = JerkPlanner(random_grid(rng, 21), a_start=0.3, a_end=0.0)
+    clone = pickle.loads(pickle.dumps(p))
+    q0, q1, a0 = rng.normal(size=(3, 2))
+    for call in ({}, {"a_start": a0}, {"a_end": a0}):
+        np.testing.assert_array_equal(clone.plan(q0, q1, **call).c, p.plan(q0, q1, **call).c)
+        np.testing.assert_array_equal(clone.nodes(q0, q1, **call)[1], p.nodes(q0, q1, **call)[1])
+    assert "_coef_cols" not in p.__getstate__()  # views of _coef: not pickled as copies

@@ -14,21 +14,38 @@ from ._validation import as_array, as_joint_values, as_times
 __all__ = ["JerkPlanner"]
 
 
+_BOUNDARY = ("q_start", "q_end", "v_start", "v_end")
+_WHICH = {"a_start": "start", "a_end": "end"}
+_F64 = np.dtype(np.float64)  # the native one; any other float64 takes the slow path
+
+
+def _finite(x):
+    """Whether the small array ``x`` may take a fast path: its sum in Python floats
+    (a third of ``ndarray.sum``'s time at this size, and no floating-point warnings)
+    is non-finite for any inf or NaN; a sum that overflows only sends the call down
+    the slow path, which accepts it."""
+    return math.isfinite(sum(x.ravel().tolist()))
+
+
 class JerkPlanner:
     """Jerk-optimal plans on one grid, with everything that does not depend on the
     boundary data computed once.
 
     The optimum of :func:`minimize_jerk` is linear in ``(q_start, q_end, v_start,
-    v_end)`` for a fixed grid (and affine when end accelerations are fixed), so the
-    planner stores the node values of the four basis solutions and each plan is a
-    small matrix product.
+    v_end, a_start, a_end)`` for a fixed grid (the accelerations only where they are
+    fixed), so the planner stores the node values of the four to six basis solutions
+    and each plan is a small matrix product.
 
     Parameters
     ----------
     times : array_like, shape (n,)
         Strictly increasing node times in seconds.
     a_start, a_end : float or array_like, shape (n_dof,), optional
-        Fixed end accelerations for every plan (``None``: free, the paper's case).
+        ``None`` (default) leaves that end acceleration free in every plan, the
+        paper's case. A value constrains it in every plan and is the value used when
+        a call of :meth:`plan` or :meth:`nodes` passes none; a call may pass its own
+        (a moving start, as from the state a robot is in). Per-joint values fix the
+        number of joints of every plan.
 
     Examples
     --------
@@ -41,46 +58,79 @@ class JerkPlanner:
     >>> q, a = p.nodes(np.zeros((1000, 6)), np.ones((1000, 6)))
     >>> q.shape, a.shape
     ((1000, 101, 6), (1000, 101, 6))
+
+    A moving start: the start acceleration constrained, to a value given per plan.
+
+    >>> moving = JerkPlanner(np.linspace(0.0, 2.0, 101), a_start=0.0)
+    >>> s = moving.plan(0.2, 0.8, v_start=0.3, a_start=-1.0)
+    >>> float(s(0.0, 1)), float(s(0.0, 2))
+    (0.3, -1.0)
     """
 
     def __init__(self, times, a_start=None, a_end=None):
         t = as_times(times)
         acc = as_joint_values(a_start=a_start, a_end=a_end)
-        a1, an = acc.values["a_start"], acc.values["a_end"]
         self.times = t
         self._acc_joints = None if acc.scalar else acc.n_dof
+        # the constrained end accelerations, in basis order, with their default values
+        # (a float, or an (n_dof,) array), as plan() and nodes() fill them in
+        self._defaults = {name: (float(v[0]) if acc.scalar else v)
+                          for name, v in acc.values.items() if v is not None}
+        self._default_args = tuple(self._defaults.values())
+        self._names = _BOUNDARY + tuple(self._defaults)
+        # a zero default adds nothing: calls that leave it so drop its column (the
+        # last columns only, so that what is used is always a leading block)
+        self._nonzero = tuple(bool(np.any(v != 0.0)) for v in self._default_args)
+        self._default_width = self._width([None] * len(self._default_args))
+        a1, an = acc.values["a_start"], acc.values["a_end"]
         proj = _Projection(t, a1 is not None, an is not None)
         if proj.overdetermined:
             raise ValueError(
                 f"`times` has {t.size} nodes: too few for fixed end accelerations."
             )
-        eye = np.eye(4)
-        zero = np.zeros(4)
-        # basis directions (q_start, q_end, v_start, v_end), end accelerations zero
+        k = len(self._names)
+        eye = np.eye(k)
+        extra = iter(eye[4:])
+        # basis directions q_start, q_end, v_start, v_end, then the fixed accelerations
         a1_basis, u = proj.solve(eye[0], eye[1], eye[2], eye[3],
-                                 zero if a1 is not None else None,
-                                 zero if an is not None else None)
-        self._pos, self._vel, self._acc, self._jerk = self._node_matrices(
-            proj, a1_basis, u, eye[0], eye[2])
-        self._offset = None
-        if a1 is not None or an is not None:
-            zero_k = np.zeros(acc.n_dof)
-            a1_off, u = proj.solve(zero_k, zero_k, zero_k, zero_k, a1, an)
-            self._offset = self._node_matrices(proj, a1_off, u, zero_k, zero_k)
+                                 None if a1 is None else next(extra),
+                                 None if an is None else next(extra))
+        pos, vel, acc_, jerk = self._node_matrices(proj, a1_basis, u, eye[0], eye[2])
         # plan(): one matmul from the boundary data to all PPoly coefficients
         self._coef = np.concatenate(
-            [self._jerk / 6.0, 0.5 * self._acc[:-1], self._vel[:-1], self._pos[:-1]], axis=0
-        )  # (4(n-1), 4)
-        if self._offset is not None:
-            op, ov, oa, oj = self._offset
-            self._coef_offset = np.stack([oj / 6.0, 0.5 * oa[:-1], ov[:-1], op[:-1]])
+            [jerk / 6.0, 0.5 * acc_[:-1], vel[:-1], pos[:-1]], axis=0
+        )  # (4(n-1), k)
         self._coef_shape = (4, t.size - 1)
         self._coef_q = np.ascontiguousarray(self._coef[:, :2])
-        # nodes(): one GEMM from (batch*n_dof, 4) to positions and accelerations
+        self._coef_cols = self._column_views(self._coef)
+        # plan() at rest with the default accelerations: the q columns plus, when a
+        # default is not zero, its fixed contribution
+        self._coef_offset = None
+        if any(self._nonzero):
+            xd = np.zeros((k, 1 if acc.scalar else acc.n_dof))
+            for i, v in enumerate(self._default_args, start=4):
+                xd[i] = v
+            self._coef_offset = self._coef.dot(xd).reshape(self._coef_shape + (-1,))
+        # nodes(): one GEMM (or the streaming kernel) from (batch*n_dof, k) to
+        # positions and accelerations
         self._nodes_mat_t = np.ascontiguousarray(
-            np.concatenate([self._pos, self._acc], axis=0).T)  # (4, 2n)
-        self._nodes_offset = None if self._offset is None else np.ascontiguousarray(
-            np.concatenate([self._offset[0], self._offset[2]], axis=0).T)  # (n_dof, 2n)
+            np.concatenate([pos, acc_], axis=0).T)  # (k, 2n); its leading rows are
+        # the matrices of fewer columns, C-contiguous as the kernel wants them
+
+    @staticmethod
+    def _column_views(coef):
+        """The leading 4, 5, ... columns of ``coef``, as views (rebuilt on unpickling,
+        so that a pickle holds ``coef`` once)."""
+        return {j: coef[:, :j] for j in range(4, coef.shape[1] + 1)}
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        del state["_coef_cols"]
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._coef_cols = self._column_views(self._coef)
 
     @staticmethod
     def _node_matrices(proj, a1, u, q1, v1):
@@ -90,10 +140,32 @@ class JerkPlanner:
         acc[:-1] *= 2.0
         return pos, vel, acc, 6.0 * c[0]
 
-    def _inputs(self, q_start, q_end, v_start, v_end):
-        names = ("q_start", "q_end", "v_start", "v_end")
-        arrays = [as_array(x, nm) for x, nm in zip((q_start, q_end, v_start, v_end), names,
-                                                    strict=True)]
+    def _width(self, given):
+        """How many basis columns a call needs: 4, plus the fixed accelerations up to
+        the last one that is given or has a nonzero default."""
+        width = 4
+        for i, (g, nonzero) in enumerate(zip(given, self._nonzero, strict=True)):
+            if g is not None or nonzero:
+                width = 5 + i
+        return width
+
+    def _accelerations(self, a_start, a_end):
+        """This call's values of the constrained end accelerations, in basis order
+        (``None`` where the call leaves the planner's default)."""
+        given = []
+        for name, value in (("a_start", a_start), ("a_end", a_end)):
+            if name in self._defaults:
+                given.append(value)
+            elif value is not None:
+                raise ValueError(
+                    f"`{name}` was given, but this planner leaves the {_WHICH[name]} "
+                    f"acceleration free: build it with `JerkPlanner(times, {name}=0.0)` "
+                    "to constrain it (the value given there is only the default)."
+                )
+        return given
+
+    def _inputs(self, values, names):
+        arrays = [as_array(x, nm) for x, nm in zip(values, names, strict=True)]
         for x, nm in zip(arrays, names, strict=True):
             if not np.all(np.isfinite(x)):
                 raise ValueError(f"`{nm}` must contain only finite values.")
@@ -101,20 +173,20 @@ class JerkPlanner:
             shape = np.broadcast_shapes(*(x.shape for x in arrays))
         except ValueError:
             raise ValueError(
-                "`q_start`, `q_end`, `v_start`, `v_end` have shapes "
+                ", ".join(f"`{nm}`" for nm in names) + " have shapes "
                 f"{[x.shape for x in arrays]} that do not broadcast (batch..., n_dof)."
             ) from None
         return arrays, shape
 
     def _fast_inputs(self, args):
-        """``(x (4, k), scalar)`` when every argument is a float, an int or a finite 1-D
-        float64 array of one length; ``(None, False)`` sends the caller to full
+        """``(x (k, n_dof), scalar)`` when every argument is a float, an int or a finite
+        1-D float64 array of one length; ``(None, False)`` sends the caller to full
         validation."""
         k = None
         for a in args:
             ta = type(a)
             if ta is np.ndarray:
-                if a.dtype != np.float64 or a.ndim != 1 or (k is not None and a.size != k):
+                if a.dtype is not _F64 or a.ndim != 1 or (k is not None and a.size != k):
                     return None, False
                 k = a.size
             elif ta is not float and ta is not int:
@@ -122,57 +194,87 @@ class JerkPlanner:
         if k is None:
             if self._acc_joints is not None:
                 return None, False
-            x = np.array(args, dtype=float).reshape(4, 1)
-            return (x, True) if math.isfinite(x.sum()) else (None, False)
+            x = np.array(args, dtype=float).reshape(-1, 1)
+            return (x, True) if _finite(x) else (None, False)
         if k == 0 or (self._acc_joints is not None and k != self._acc_joints):
             return None, False
-        x = np.empty((4, k))
-        x[0], x[1], x[2], x[3] = args
-        # a NaN or inf makes the sum non-finite; an overflowing finite sum only sends
-        # the call down the slow path, which accepts it
-        if not math.isfinite(x.sum()):
+        x = np.empty((len(args), k))
+        if len(args) == 4:  # no acceleration column: an unpacking is quicker
+            x[0], x[1], x[2], x[3] = args
+        else:
+            for i, a in enumerate(args):
+                x[i] = a
+        if not _finite(x):
             return None, False
         return x, False
 
-    def plan(self, q_start, q_end, v_start=0.0, v_end=0.0):
+    def plan(self, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None):
         """The jerk-optimal spline for one set of boundary data.
 
-        Parameters are as for :func:`minimize_jerk` (scalars or per-joint arrays).
-        Returns a :class:`ClampedCubicSpline`.
+        Parameters
+        ----------
+        q_start, q_end, v_start, v_end : float or array_like, shape (n_dof,)
+            As for :func:`minimize_jerk`.
+        a_start, a_end : float or array_like, shape (n_dof,), optional
+            This plan's end accelerations, for a planner built with that end
+            constrained; ``None`` takes the planner's value. Passing one to a
+            planner that leaves that end free raises ``ValueError``.
+
+        Returns
+        -------
+        ClampedCubicSpline
+            Equal to ``minimize_jerk(times, q_start, q_end, v_start, v_end,
+            a_start, a_end)`` with the planner's accelerations filled in, to rounding.
         """
-        if (type(q_start) is np.ndarray and type(q_end) is np.ndarray
+        if (a_start is None and a_end is None
+                and type(q_start) is np.ndarray and type(q_end) is np.ndarray
                 and (type(v_start) is float or type(v_start) is int) and v_start == 0
                 and (type(v_end) is float or type(v_end) is int) and v_end == 0
-                and q_start.dtype == np.float64 and q_end.dtype == np.float64
+                and q_start.dtype is _F64 and q_end.dtype is _F64
                 and q_start.ndim == 1 and q_start.shape == q_end.shape and q_start.size
                 and (self._acc_joints is None or q_start.size == self._acc_joints)):
-            # rest to rest, the common case: two of the four basis columns
+            # rest to rest, the common case: two of the basis columns
             x = np.array((q_start, q_end))
-            if math.isfinite(x.sum()):
+            if _finite(x):
                 coef = self._coef_q.dot(x).reshape(self._coef_shape + (x.shape[1],))
-                if self._offset is not None:
+                if self._coef_offset is not None:
                     coef += self._coef_offset
                 return ClampedCubicSpline.construct_fast(coef, self.times, True, 0)
-        x, scalar = self._fast_inputs((q_start, q_end, v_start, v_end))
+        if a_start is None and a_end is None:
+            width = self._default_width
+            args = (q_start, q_end, v_start, v_end)
+            if width > 4:
+                args += self._default_args[:width - 4]
+        else:
+            given = self._accelerations(a_start, a_end)
+            width = self._width(given)
+            args = (q_start, q_end, v_start, v_end) + tuple(
+                d if g is None else g
+                for g, d in zip(given[:width - 4], self._default_args, strict=False))
+        x, scalar = self._fast_inputs(args)
         if x is None:
-            jd = as_joint_values(self._acc_joints, q_start=q_start, q_end=q_end,
-                                 v_start=v_start, v_end=v_end)
-            x = np.stack([jd.values[k] for k in ("q_start", "q_end", "v_start", "v_end")])
+            names = self._names[:width]
+            jd = as_joint_values(self._acc_joints, **dict(zip(names, args, strict=True)))
+            x = np.stack([jd.values[k] for k in names])
             scalar = jd.scalar
-        coef = self._coef.dot(x).reshape(self._coef_shape + (x.shape[1],))
-        if self._offset is not None:
-            coef += self._coef_offset
+        coef = self._coef_cols[width].dot(x).reshape(self._coef_shape + (x.shape[1],))
         if scalar:
             coef = coef[..., 0]
         return ClampedCubicSpline.construct_fast(coef, self.times, True, 0)
 
-    def nodes(self, q_start, q_end, v_start=0.0, v_end=0.0, *, out=None):
+    def nodes(self, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None, *,
+              out=None):
         """Optimal node positions and accelerations for a batch, without spline objects.
 
         Parameters
         ----------
         q_start, q_end, v_start, v_end : array_like, shape (..., n_dof)
             Boundary data; leading axes are batch axes, all broadcast together.
+        a_start, a_end : array_like, shape (..., n_dof), optional
+            End accelerations per trajectory and joint, broadcast like the others, for
+            a planner built with that end constrained; ``None`` takes the planner's
+            value. Passing one to a planner that leaves that end free raises
+            ``ValueError``.
         out : ndarray, optional
             A buffer from :meth:`empty_nodes` for the batch's shape, reused from call
             to call: large batches then skip the allocation (and its page faults),
@@ -197,16 +299,28 @@ class JerkPlanner:
         without a C compiler or on a CPU without AVX2 and FMA, go through the GEMM;
         the two agree to rounding (2e-16 relative).
         """
-        arrays, shape = self._inputs(q_start, q_end, v_start, v_end)
+        given = self._accelerations(a_start, a_end)
+        values = [q_start, q_end, v_start, v_end]
+        names = list(_BOUNDARY)
+        for name, g in zip(self._defaults, given, strict=True):
+            if g is not None:
+                values.append(g)
+                names.append(name)
+        arrays, shape = self._inputs(values, names)
         n = self.times.size
         if self._acc_joints is not None and (not shape or shape[-1] != self._acc_joints):
             raise ValueError(
                 f"the boundary data must have {self._acc_joints} joints on the last axis "
                 "to match the planner's end accelerations."
             )
-        x = np.empty(shape + (4,))
-        for k, arr in enumerate(arrays):
-            x[..., k] = arr
+        width = self._width(given)
+        x = np.empty(shape + (width,))
+        for i, arr in enumerate(arrays[:4]):
+            x[..., i] = arr
+        rest = iter(arrays[4:])
+        for i, (g, d) in enumerate(zip(given[:width - 4], self._default_args, strict=False),
+                                   start=4):
+            x[..., i] = d if g is None else next(rest)
         if out is None:
             out = np.empty(shape + (2 * n,))
         elif (type(out) is not np.ndarray or out.shape != shape + (2 * n,)
@@ -215,12 +329,10 @@ class JerkPlanner:
                 f"`out` must be a C-contiguous float64 array of shape {shape + (2 * n,)} "
                 "(see `empty_nodes`)."
             )
-        x2, out2 = x.reshape(-1, 4), out.reshape(-1, 2 * n)
-        off = self._nodes_offset
-        if not _streaming.affine_rows(x2, self._nodes_mat_t, off, out2):
-            np.matmul(x2, self._nodes_mat_t, out=out2)
-            if off is not None:
-                out2.reshape(-1, off.shape[0], 2 * n)[...] += off
+        x2, out2 = x.reshape(-1, width), out.reshape(-1, 2 * n)
+        mat = self._nodes_mat_t[:width]
+        if not _streaming.matmul_rows(x2, mat, out2):
+            np.matmul(x2, mat, out=out2)
         pos, acc = out[..., :n], out[..., n:]
         if shape:
             pos, acc = pos.swapaxes(-1, -2), acc.swapaxes(-1, -2)
