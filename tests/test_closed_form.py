@@ -403,3 +403,4 @@ def test_planner_with_fixed_accelerations_pickles(rng):
         np.testing.assert_array_equal(clone.plan(q0, q1, **call).c, p.plan(q0, q1, **call).c)
         np.testing.assert_array_equal(clone.nodes(q0, q1, **call)[1], p.nodes(q0, q1, **call)[1])
     assert "_coef_cols" not in p.__getstate__()  # views of _coef: not pickled as copies
+    assert np.shares_memory(clone._coef_q, clone._coef)

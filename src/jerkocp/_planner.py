@@ -81,7 +81,8 @@ class JerkPlanner:
         # a zero default adds nothing: calls that leave it so drop its column (the
         # last columns only, so that what is used is always a leading block)
         self._nonzero = tuple(bool(np.any(v != 0.0)) for v in self._default_args)
-        self._default_width = self._width([None] * len(self._default_args))
+        self._fixed = slice(0 if a_start is not None else 1, 1 if a_end is None else 2)
+        self._default_width = self._accelerations(None, None)[1]
         a1, an = acc.values["a_start"], acc.values["a_end"]
         proj = _Projection(t, a1 is not None, an is not None)
         if proj.overdetermined:
@@ -96,13 +97,13 @@ class JerkPlanner:
                                  None if a1 is None else next(extra),
                                  None if an is None else next(extra))
         pos, vel, acc_, jerk = self._node_matrices(proj, a1_basis, u, eye[0], eye[2])
-        # plan(): one matmul from the boundary data to all PPoly coefficients
-        self._coef = np.concatenate(
-            [jerk / 6.0, 0.5 * acc_[:-1], vel[:-1], pos[:-1]], axis=0
-        )  # (4(n-1), k)
+        # plan(): one matmul from the boundary data to all PPoly coefficients, (4(n-1),
+        # k) in Fortran order so that its leading columns (the two q columns of a
+        # plan at rest, the four to six of the others) are contiguous views of it
+        self._coef = np.asfortranarray(np.concatenate(
+            [jerk / 6.0, 0.5 * acc_[:-1], vel[:-1], pos[:-1]], axis=0))
         self._coef_shape = (4, t.size - 1)
-        self._coef_q = np.ascontiguousarray(self._coef[:, :2])
-        self._coef_cols = self._column_views(self._coef)
+        self._set_views()
         # plan() at rest with the default accelerations: the q columns plus, when a
         # default is not zero, its fixed contribution
         self._coef_offset = None
@@ -117,20 +118,20 @@ class JerkPlanner:
             np.concatenate([pos, acc_], axis=0).T)  # (k, 2n); its leading rows are
         # the matrices of fewer columns, C-contiguous as the kernel wants them
 
-    @staticmethod
-    def _column_views(coef):
-        """The leading 4, 5, ... columns of ``coef``, as views (rebuilt on unpickling,
-        so that a pickle holds ``coef`` once)."""
-        return {j: coef[:, :j] for j in range(4, coef.shape[1] + 1)}
+    def _set_views(self):
+        """The leading columns of ``_coef`` as views (rebuilt on unpickling, so that a
+        pickle holds ``_coef`` once)."""
+        self._coef_q = self._coef[:, :2]
+        self._coef_cols = {j: self._coef[:, :j] for j in range(4, self._coef.shape[1] + 1)}
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        del state["_coef_cols"]
+        del state["_coef_q"], state["_coef_cols"]
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
-        self._coef_cols = self._column_views(self._coef)
+        self._set_views()
 
     @staticmethod
     def _node_matrices(proj, a1, u, q1, v1):
@@ -140,29 +141,24 @@ class JerkPlanner:
         acc[:-1] *= 2.0
         return pos, vel, acc, 6.0 * c[0]
 
-    def _width(self, given):
-        """How many basis columns a call needs: 4, plus the fixed accelerations up to
-        the last one that is given or has a nonzero default."""
-        width = 4
-        for i, (g, nonzero) in enumerate(zip(given, self._nonzero, strict=True)):
-            if g is not None or nonzero:
-                width = 5 + i
-        return width
-
     def _accelerations(self, a_start, a_end):
         """This call's values of the constrained end accelerations, in basis order
-        (``None`` where the call leaves the planner's default)."""
-        given = []
+        (``None`` where the call leaves the planner's default), and how many basis
+        columns it needs: 4, plus the accelerations up to the last one that is given
+        or has a nonzero default."""
         for name, value in (("a_start", a_start), ("a_end", a_end)):
-            if name in self._defaults:
-                given.append(value)
-            elif value is not None:
+            if value is not None and name not in self._defaults:
                 raise ValueError(
                     f"`{name}` was given, but this planner leaves the {_WHICH[name]} "
                     f"acceleration free: build it with `JerkPlanner(times, {name}=0.0)` "
                     "to constrain it (the value given there is only the default)."
                 )
-        return given
+        given = (a_start, a_end)[self._fixed]
+        width = 4
+        for i, g in enumerate(given):
+            if g is not None or self._nonzero[i]:
+                width = 5 + i
+        return given, width
 
     def _inputs(self, values, names):
         arrays = [as_array(x, nm) for x, nm in zip(values, names, strict=True)]
@@ -199,11 +195,12 @@ class JerkPlanner:
         if k == 0 or (self._acc_joints is not None and k != self._acc_joints):
             return None, False
         x = np.empty((len(args), k))
-        if len(args) == 4:  # no acceleration column: an unpacking is quicker
+        if len(args) == 4:  # unpacking: quicker than a loop
             x[0], x[1], x[2], x[3] = args
+        elif len(args) == 5:
+            x[0], x[1], x[2], x[3], x[4] = args
         else:
-            for i, a in enumerate(args):
-                x[i] = a
+            x[0], x[1], x[2], x[3], x[4], x[5] = args
         if not _finite(x):
             return None, False
         return x, False
@@ -240,17 +237,18 @@ class JerkPlanner:
                 if self._coef_offset is not None:
                     coef += self._coef_offset
                 return ClampedCubicSpline.construct_fast(coef, self.times, True, 0)
+        args = (q_start, q_end, v_start, v_end)
         if a_start is None and a_end is None:
             width = self._default_width
-            args = (q_start, q_end, v_start, v_end)
             if width > 4:
                 args += self._default_args[:width - 4]
         else:
-            given = self._accelerations(a_start, a_end)
-            width = self._width(given)
-            args = (q_start, q_end, v_start, v_end) + tuple(
-                d if g is None else g
-                for g, d in zip(given[:width - 4], self._default_args, strict=False))
+            given, width = self._accelerations(a_start, a_end)
+            d = self._default_args
+            if width > 4:
+                args += (d[0] if given[0] is None else given[0],)
+            if width > 5:
+                args += (d[1] if given[1] is None else given[1],)
         x, scalar = self._fast_inputs(args)
         if x is None:
             names = self._names[:width]
@@ -299,7 +297,7 @@ class JerkPlanner:
         without a C compiler or on a CPU without AVX2 and FMA, go through the GEMM;
         the two agree to rounding (2e-16 relative).
         """
-        given = self._accelerations(a_start, a_end)
+        given, width = self._accelerations(a_start, a_end)
         values = [q_start, q_end, v_start, v_end]
         names = list(_BOUNDARY)
         for name, g in zip(self._defaults, given, strict=True):
@@ -313,7 +311,6 @@ class JerkPlanner:
                 f"the boundary data must have {self._acc_joints} joints on the last axis "
                 "to match the planner's end accelerations."
             )
-        width = self._width(given)
         x = np.empty(shape + (width,))
         for i, arr in enumerate(arrays[:4]):
             x[..., i] = arr
