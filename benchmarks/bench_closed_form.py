@@ -177,10 +177,15 @@ def throughput(quick=False):
         loop = timeit(lambda p=p, q0=q0, q1=q1, held=held: held.__setitem__(0, p.nodes(q0, q1)),
                       budget=1.0)
         held[0] = None
+        # moving starts: every trajectory its own start acceleration (5 basis columns)
+        moving = jk.JerkPlanner(p.times, a_start=0.0)
+        a0 = rng.normal(size=(batch, 6))
+        move = timeit(lambda p=moving, q0=q0, q1=q1, a0=a0, buf=buf:
+                      p.nodes(q0, q1, a_start=a0, out=buf), budget=1.0, warmup=2)
         fill = timeit(lambda buf=buf: buf.fill(1.0), budget=0.5)
         touch = timeit(lambda shape=buf.shape: _touch_new(shape), budget=0.5)
         out.append({"n": n, "batch": batch, "bytes": buf.nbytes, "reuse": batch / reuse,
-                    "loop": batch / loop, "gemm": batch / gemm_t,
+                    "loop": batch / loop, "moving": batch / move, "gemm": batch / gemm_t,
                     "speedup": gemm_t / reuse, "fill": batch / fill, "touch": batch / touch})
     try:
         one = timeit(_ruckig_calc(np.zeros(6), np.ones(6)), budget=0.5)
@@ -254,21 +259,24 @@ def markdown(res) -> str:
             "`calculate`."]
     th = res["throughput"]
     rows = [[r["n"], r["batch"], f"{r['bytes'] / 2**20:.0f} MiB", f"{r['reuse']:.3g}",
-             f"{r['loop']:.3g}", f"{r['gemm']:.3g}",
+             f"{r['loop']:.3g}", f"{r['moving']:.3g}", f"{r['gemm']:.3g}",
              fmt_ratio(r["speedup"]), f"{r['fill']:.3g}", f"{r['touch']:.3g}"]
             for r in th["rows"]]
     out += ["", "## Batch throughput of `JerkPlanner.nodes` (six-joint trajectories per second)",
             "", md_table(["n", "batch", "output per batch", "`out=` buffer",
-                          "plain loop (new memory each call)", "numpy GEMM, `out=`",
+                          "plain loop (new memory each call)",
+                          "`out=`, a start acceleration per trajectory", "numpy GEMM, `out=`",
                           "kernel / GEMM", "ordinary-store fill",
                           "new memory, one write per page"], rows), "",
             "Outputs of 32 MiB and more are written by the compiled streaming kernel "
-            "(`_nodes_kernel.c`: streaming stores, split across the cores), smaller ones by "
+            "(`_native/nodes_kernel.c`: streaming stores, split across the cores), smaller ones by "
             "numpy's GEMM, which stays in the last-level cache there. The GEMM column is the "
             "route taken without a C compiler, timed right after the `out=` column (below 32 "
             "MiB the two are the same route and their ratio is noise). A GEMM writes with "
             "ordinary stores, which read every cache line first: once the output outgrows the"
             " cache it cannot beat the ordinary-store fill of an array of the same size. "
+            "The moving-start column passes `a_start` per trajectory to a planner built "
+            "with `a_start=0.0`: one more basis column (5 instead of 4). "
             "The plain loop, `for ...: q, a = planner.nodes(q0, q1)`, holds each batch until "
             "the next has been computed, so every call gets new memory from the system, one "
             "page fault per 4 KiB (except below 32 MiB, where glibc may hand back a batch freed "

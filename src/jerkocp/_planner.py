@@ -295,7 +295,10 @@ class JerkPlanner:
         the benchmark machine, idle or loaded), which is limited by reading every
         output line from memory before writing it. Smaller outputs, and every output
         without a C compiler or on a CPU without AVX2 and FMA, go through the GEMM;
-        the two agree to rounding (2e-16 relative).
+        the two agree to rounding (2e-16 relative). Each fixed acceleration that a
+        call passes, or whose default is not zero, is one more basis column (five or
+        six instead of four), some 10-15 % more time each in the kernel; one with a
+        zero default that the call leaves alone costs nothing.
         """
         given, width = self._accelerations(a_start, a_end)
         values = [q_start, q_end, v_start, v_end]

@@ -6,7 +6,7 @@ accelerations) to the node values of the K basis solutions, whose result (16 n b
 per joint) dwarfs its input (8 K bytes). For a large batch the cost is writing memory:
 with ordinary stores every cache line is first read, then written back
 (read-for-ownership), which holds numpy's GEMM to the rate of ``ndarray.fill`` once the
-output outgrows the cache. ``_nodes_kernel.c`` writes whole lines with streaming stores
+output outgrows the cache. ``nodes_kernel.c`` writes whole lines with streaming stores
 instead, split across the cores: 1.8-4x the GEMM's rate on a batch of 10^4 six-joint
 trajectories on 101 nodes (docs/benchmarks.md).
 
