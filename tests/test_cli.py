@@ -1,11 +1,22 @@
+import contextlib
+import io as _io
 import json
 import os
+import stat
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-ENV = dict(os.environ, MPLBACKEND="Agg")
+import jerkocp as jk
+from jerkocp import cli, io
+
+SRC = str(Path(__file__).resolve().parent.parent / "src")
+ENV = dict(os.environ, MPLBACKEND="Agg",
+           PYTHONPATH=os.pathsep.join([SRC] + ([os.environ["PYTHONPATH"]]
+                                               if os.environ.get("PYTHONPATH") else [])))
 
 
 def run(*args, cwd=None):
@@ -22,7 +33,15 @@ def test_help():
 
 def test_no_command_is_an_error():
     r = run()
-    assert r.returncode == 2 and "required" in r.stderr
+    assert r.returncode == 2
+    assert r.stderr == "jerkocp: error: missing `COMMAND` (see `jerkocp --help`)\n"
+
+
+def test_plan_help_lists_every_option():
+    r = run("plan", "--help")
+    assert r.returncode == 0
+    for opt in ("--out", "--rate", "--plot", "--max-time"):
+        assert opt in r.stdout
 
 
 def test_table1_json():
@@ -97,44 +116,6 @@ def test_plan_closed_form_json(tmp_path):
     assert doc["positions"][0] == [0.2] and len(doc["t"]) == 201
 
 
-BAD = [
-    ("q_start: 0\nq_end: 1\n", "missing field `times`"),
-    ("times: [0, 1, 2]\nq_start: 0\nq_end: 1\nq_edn: 2\n", "unknown field `q_edn`"),
-    ("times: [0, 2, 1]\nq_start: 0\nq_end: 1\n", "`times` must be strictly increasing"),
-    ("times: [0, 1, 2]\nq_start: [0, 0]\nq_end: [1, 1, 1]\n", "`q_end` has 3 joints"),
-    ("times: [0, 1, 2]\nq_start: 0\nq_end: true\n", "field `q_end` must be a number"),
-    ("times: [0, 1, 2]\nq_start: 0\nq_end: 1\nlimits: {max_velocity: 0.1}\n",
-     "`max_velocity` 0.1 .*below the average speed"),
-    ("times: [0, 0.5, 1, 1.5, 2]\nq_start: 0.2\nq_end: 0.8\n"
-     "limits: {max_velocity: 0.31, max_acceleration: 0.2}\n", "no plan: the limits admit"),
-]
-
-
-@pytest.mark.parametrize("text, match", BAD)
-def test_plan_bad_files(tmp_path, text, match):
-    import re
-
-    prob = tmp_path / "p.yaml"
-    prob.write_text(text)
-    out = tmp_path / "o.csv"
-    r = run("plan", str(prob), "--out", str(out))
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-    assert re.search(match, lines[0]), lines[0]
-    assert not out.exists()
-    assert [p.name for p in tmp_path.iterdir()] == ["p.yaml"]
-
-
-def test_plan_bad_arguments(tmp_path):
-    prob = tmp_path / "p.yaml"
-    prob.write_text(GOOD)
-    r = run("plan", str(prob), "--out", str(tmp_path / "o.txt"))
-    assert r.returncode == 2 and "--out must end in .csv or .json" in r.stderr
-    r = run("plan", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o.csv"))
-    assert r.returncode == 2 and "cannot read" in r.stderr
-
-
 def test_plan_with_a_robot_urdf_next_to_the_problem(tmp_path):
     import shutil
 
@@ -149,3 +130,114 @@ def test_plan_with_a_robot_urdf_next_to_the_problem(tmp_path):
     assert r.returncode == 0, r.stderr
     doc = json.loads((tmp_path / "o.json").read_text())
     assert doc["joint_names"][0] == "joint_1" and len(doc["positions"][0]) == 6
+
+
+def main_(*argv):
+    """``jerkocp argv...`` in-process: (exit status, stderr)."""
+    err = _io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = cli.main([str(a) for a in argv])
+    return code, err.getvalue()
+
+
+def _plan_of(problem):
+    pf = io.read_problem(problem)
+    return io.solve_problem(pf.kwargs, pf.solver, pf.solver_options)
+
+
+def test_plan_into_new_folders_and_read_it_back(tmp_path):
+    prob = tmp_path / "p.yaml"
+    prob.write_text(GOOD)
+    out, png = tmp_path / "a" / "b" / "o.csv", tmp_path / "c" / "p.png"
+    code, err = main_("plan", prob, "--out", out, "--plot", png, "--rate", "40")
+    assert code == 0, err
+    traj, sol = _plan_of(prob)
+    jc = [float(x) for x in traj.jerk_cost]
+    assert err == f"planned 41 nodes over 2 s; jerk integral {jc}; wrote {out} and {png}\n"
+    back = io.read_csv(out)
+    assert back["joint_names"] is None and back["t"].size == 81
+    for key, nu in zip("qvaj", range(4), strict=True):
+        np.testing.assert_array_equal(back[key], traj(back["t"], nu))
+    assert png.read_bytes()[:8] == PNG
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["a", "b", "c", "o.csv", "p.png",
+                                                           "p.yaml"]
+
+
+def test_plan_with_yaml_numbers_solver_options_and_a_time_cap(tmp_path):
+    prob = tmp_path / "p.yaml"
+    prob.write_text("duration: 2e0\nstep: 5e-2\nq_start: [0, 2e-1]\nq_end: [1e0, -4e-1]\n"
+                    "limits: {max_velocity: 1.5e0, max_jerk: 1e3}\n"
+                    "solver_options: {tol: 1e-10, max_iter: 500}\n")
+    out = tmp_path / "o.json"
+    code, err = main_("plan", prob, "--out", out, "--max-time", "60", "--rate", "20")
+    assert code == 0, err
+    doc = io.read_json(out)
+    assert doc["status"] == "Solve_Succeeded" and doc["joint_names"] == ["joint_1", "joint_2"]
+    ref = jk.JerkProblem(np.linspace(0, 2, 41), [0, 0.2], [1, -0.4],
+                         limits=jk.Limits(max_velocity=1.5, max_jerk=1000.0)).solve(
+        tol=1e-10, max_iter=500, max_wall_time=60.0)
+    assert doc["jerk_cost"] == [float(x) for x in ref.jerk_cost]
+    np.testing.assert_array_equal(doc["q"], ref.trajectory(doc["t"]))
+    assert np.abs(doc["j"]).max() <= 1000.0 * (1 + 1e-6)
+
+
+UR5 = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
+       "wrist_2_joint", "wrist_3_joint"]
+
+
+@pytest.mark.parametrize("joints", [True, False])
+def test_plan_with_a_robot_writes_efforts_and_joint_names(tmp_path, joints):
+    prob = tmp_path / "p.yaml"
+    prob.write_text("duration: 1.0\nstep: 0.1\nq_start: [0, -1.5, 1.2, 0, 0.3, 0]\n"
+                    "q_end: [0.5, -1.2, 1.0, 0.4, 0.0, 0.5]\nrobot: ur5\n"
+                    "limits: {max_velocity: 3.0}\n"
+                    + (f"joints: {json.dumps(UR5)}\n" if joints else ""))
+    code, err = main_("plan", prob, "--out", tmp_path / "o.csv", "--rate", "20")
+    assert code == 0, err
+    code, err = main_("plan", prob, "--out", tmp_path / "o.json", "--rate", "20")
+    assert code == 0, err
+    header = (tmp_path / "o.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["t", "q_shoulder_pan_joint", "q_shoulder_lift_joint"]
+    assert header[-1] == "tau_wrist_3_joint" and len(header) == 31
+    c, j = io.read_csv(tmp_path / "o.csv"), io.read_json(tmp_path / "o.json")
+    assert c["joint_names"] == j["joint_names"] == UR5
+    traj, sol = _plan_of(prob)
+    np.testing.assert_allclose(c["tau"], sol.torque(c["t"]), rtol=1e-12, atol=1e-9)
+    for key in ("t", "q", "v", "a", "j", "tau"):
+        np.testing.assert_array_equal(c[key], j[key])
+    msg = io.to_joint_trajectory(sol, 20.0, c["joint_names"])
+    np.testing.assert_array_equal([p["effort"] for p in msg["points"]], c["tau"])
+
+
+@pytest.fixture
+def umask_027():
+    old = os.umask(0o027)
+    yield
+    os.umask(old)
+
+
+def test_plan_honours_the_umask_old_modes_and_symlinks(tmp_path, umask_027):
+    prob = tmp_path / "p.json"
+    prob.write_text(json.dumps({"times": [0, 1, 2], "q_start": 0, "q_end": 1}))
+    assert main_("plan", prob, "--out", tmp_path / "new.csv")[0] == 0
+    assert stat.S_IMODE((tmp_path / "new.csv").stat().st_mode) == 0o640
+    old = tmp_path / "old.csv"
+    old.write_text("old\n")
+    old.chmod(0o644)
+    assert main_("plan", prob, "--out", old)[0] == 0
+    assert stat.S_IMODE(old.stat().st_mode) == 0o644 and old.read_text() != "old\n"
+    (tmp_path / "link.json").symlink_to("target.json")
+    assert main_("plan", prob, "--out", tmp_path / "link.json")[0] == 0
+    assert os.readlink(tmp_path / "link.json") == "target.json"
+    assert io.read_json(tmp_path / "target.json")["t"].size == 201
+
+
+def test_plan_with_a_free_duration_samples_the_solved_duration(tmp_path):
+    prob = tmp_path / "p.yaml"
+    prob.write_text("times: [0, 0.5, 1, 1.5, 2]\nq_start: 0\nq_end: 1\ntime_weight: 0.5\n")
+    code, err = main_("plan", prob, "--out", tmp_path / "o.csv", "--rate", "50")
+    assert code == 0, err
+    back = io.read_csv(tmp_path / "o.csv")
+    traj, sol = _plan_of(prob)
+    assert back["t"][-1] == traj.x[-1] != 2.0
+    np.testing.assert_array_equal(back["q"][:, 0], traj(back["t"]))

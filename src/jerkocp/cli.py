@@ -1,72 +1,248 @@
-"""The ``jerkocp`` command."""
+"""The ``jerkocp`` command.
+
+A bad command line, problem file or option, and a plan the solver cannot make, exit
+with status 2 after one line on stderr, ``jerkocp COMMAND: error: ...``, naming the
+option or field in backticks; ``jerkocp plan`` then writes no output at all (every
+output goes to a temporary first and is moved into place only when all succeeded).
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
+import os
+import re
 import sys
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["main", "CommandError"]
+__all__ = ["main", "build_parser", "CommandError"]
+
+_OUT_SUFFIXES = (".csv", ".json")
+_PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+_WALL_TIME = "Maximum_WallTime_Exceeded"
 
 
 class CommandError(Exception):
     """A user-facing failure: printed as one line on stderr, exit status 2."""
 
 
-def _error(msg):
-    return CommandError(msg)
+class _UsageError(CommandError):
+    def __init__(self, prog, message):
+        super().__init__(message)
+        self.prog = prog
 
 
-def _cmd_figures(args) -> int:
-    from .paper import write_figures
+def _backticks(message):
+    """argparse's messages with the options and arguments in backticks."""
+    m = re.match(r"^argument (\S+?)(?:/\S+)?: (.*)$", message)
+    if m:
+        return f"`{m.group(1)}`: {m.group(2)}"
+    m = re.match(r"^the following arguments are required: (.*)$", message)
+    if m:
+        return "missing " + ", ".join(f"`{a.strip()}`" for a in m.group(1).split(","))
+    m = re.match(r"^unrecognized arguments: (.*)$", message)
+    if m:
+        return "unrecognized arguments: " + " ".join(f"`{a}`" for a in m.group(1).split())
+    return message
 
-    for p in write_figures(args.out):
-        print(p)
-    return 0
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (no usage block), raised to
+    :func:`main` instead of exiting."""
+
+    def error(self, message):
+        raise _UsageError(self.prog, f"{_backticks(message)} (see `{self.prog} --help`)")
 
 
-def _cmd_plan(args) -> int:
+# --- jerkocp plan --------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _PlanOptions:
+    out: Path
+    fmt: str
+    rate: float
+    plot: Path | None
+    max_time: float | None
+
+
+def _positive(text, option, what):
+    try:
+        val = float(text)
+    except ValueError:
+        raise CommandError(f"`{option}` must be a number of {what}, got {text!r}") from None
+    if not (math.isfinite(val) and val > 0):
+        raise CommandError(f"`{option}` must be a positive finite number of {what}, "
+                           f"got {text!r}")
+    return val
+
+
+def _suffix(path, option, allowed):
+    suffix = Path(path).suffix.lower()
+    if not path or suffix not in allowed:
+        names = ", ".join(allowed[:-1]) + f" or {allowed[-1]}"
+        raise CommandError(f"`{option}` must end in {names}, not {suffix or 'nothing'!r}")
+    return suffix
+
+
+def _plan_options(args):
+    fmt = _suffix(args.out, "--out", _OUT_SUFFIXES)
+    rate = _positive(args.rate, "--rate", "samples per second")
+    plot = None
+    if args.plot is not None:
+        _suffix(args.plot, "--plot", _PLOT_SUFFIXES)
+        plot = Path(args.plot)
+    max_time = None if args.max_time is None else _positive(args.max_time, "--max-time",
+                                                             "seconds")
+    return _PlanOptions(Path(args.out), fmt, rate, plot, max_time)
+
+
+@contextlib.contextmanager
+def _quiet_native(enabled=True):
+    """Silence what the libraries print while a problem is read and solved (urdfdom's
+    parse errors on file descriptor 2, Ipopt's option complaints through CasADi on
+    Python's ``sys.stdout``): the one line on stderr is ours."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink), \
+            contextlib.redirect_stderr(sink):
+        try:
+            saved = [os.dup(1), os.dup(2)]
+        except OSError:  # no real file descriptors
+            yield
+            return
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 1)
+            os.dup2(devnull, 2)
+            yield
+        finally:
+            for fd, copy in zip((1, 2), saved, strict=True):
+                os.dup2(copy, fd)
+                os.close(copy)
+            os.close(devnull)
+
+
+def _read_problem(path):
+    from . import io
+
+    try:
+        with _quiet_native():
+            return io.read_problem(path)
+    except io.ProblemError as exc:
+        raise CommandError(f"{path}: {exc}") from None
+
+
+def _solver_options(pf, opts):
+    """The file's ``solver_options`` with ``--max-time`` as Ipopt's ``max_wall_time``
+    (the command line wins over the file)."""
+    options = dict(pf.solver_options)
+    if opts.max_time is None or not pf.needs_nlp:
+        return options  # the closed form runs no solver: nothing to cap
+    if pf.solver.lower() != "ipopt":
+        raise CommandError(f"`--max-time` needs the solver ipopt; {pf.path} asks for "
+                           f"`solver` {pf.solver!r}")
+    options["max_wall_time"] = opts.max_time
+    return options
+
+
+def _check_memory(pf, opts):
+    """Refuse, before solving, samples or plot points beyond the memory budget."""
+    from . import _budget, io
+
+    m, robot = pf.n_dof, pf.kwargs.get("robot")
+    times = pf.kwargs["times"]
+    try:
+        if pf.kwargs.get("time_weight") is None:  # else the duration is the solver's
+            io.check_samples(times[-1] - times[0], opts.rate,
+                             1 + (5 if robot is not None else 4) * m, opts.fmt[1:],
+                             "--rate")
+        if opts.plot is not None:
+            panels = (5 if robot is not None else 4) * m
+            points = (20 * (times.size - 1) + 1) * panels
+            _budget.check(points, 1, "plot point",
+                          f"`--plot` of {times.size} nodes in {panels} panels draws "
+                          f"{points} points")
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def _solve(pf, options, opts):
     from . import io
     from .exceptions import JerkOCPError
 
-    out = Path(args.out)
-    fmt = out.suffix.lower()
-    if fmt not in (".csv", ".json"):
-        raise _error(f"--out must end in .csv or .json, not {fmt or 'nothing'!r}")
-    if not (args.rate > 0):
-        raise _error("--rate must be positive")
-    if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
-        raise _error("--plot must end in .png, .svg or .pdf")
     try:
-        kwargs, solver = io.load_problem(args.problem)
-        traj, sol = io.solve_problem(kwargs, solver)
-    except io.ProblemError as exc:
-        raise _error(f"{args.problem}: {exc}") from None
+        with _quiet_native(not options.get("verbose")):
+            return io.solve_problem(pf.kwargs, pf.solver, options)
     except JerkOCPError as exc:
-        raise _error(f"{args.problem}: no plan: {exc}") from None
+        status = getattr(exc, "status", None)
+        text = str(exc)
+        if status and status not in text:
+            text += f" (solver status: {status})"
+        within = ""
+        if status == _WALL_TIME and opts.max_time is not None:
+            within = f" within `--max-time` {opts.max_time:g} s"
+        raise CommandError(f"{pf.path}: no plan{within}: {text}") from None
     except (ValueError, TypeError) as exc:
-        raise _error(f"{args.problem}: {exc}") from None
-    names = None
-    robot = kwargs.get("robot")
-    if robot is not None:
-        names = [robot.names[i] for i in range(1, robot.njoints)]
-    if fmt == ".csv":
-        io.to_csv(traj, out, args.rate)
-    else:
-        extra = {"jerk_cost": _listify(traj.jerk_cost)}
-        if sol is not None:
-            extra.update(status=sol.status, solve_time=sol.solve_time,
-                         iterations=sol.iterations)
-        io.to_json(traj, out, args.rate, names, extra)
-    if args.plot is not None:
+        field = "field `solver_options`: " if options and "option" in str(exc) else ""
+        raise CommandError(f"{pf.path}: {field}{exc}") from None
+
+
+def _write(pf, traj, sol, tmp, opts):
+    from . import io
+
+    src = sol if sol is not None else traj
+    n_values = 1 + (5 if pf.kwargs.get("robot") is not None else 4) * pf.n_dof
+    try:  # a free duration is known only now
+        io.check_samples(traj.x[-1] - traj.x[0], opts.rate, n_values, opts.fmt[1:],
+                         "--rate")
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    with open(tmp["--out"], "w", newline="", encoding="utf-8") as f:
+        if opts.fmt == ".csv":
+            io.to_csv(src, f, opts.rate, pf.joint_names)
+        else:
+            io.to_json(src, f, opts.rate, pf.joint_names)
+    if opts.plot is not None:
         from . import plotting
 
-        fig = plotting.plot_trajectory(traj, kwargs.get("limits"), robot, joint_names=names)
-        fig.savefig(args.plot, dpi=110)
+        fig = plotting.plot_trajectory(traj, pf.kwargs.get("limits"), pf.kwargs.get("robot"),
+                                       joint_names=pf.joint_names)
+        try:
+            fig.savefig(tmp["--plot"], format=opts.plot.suffix[1:].lower(), dpi=110)
+        finally:
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+
+
+def _cmd_plan(args) -> int:
+    from ._atomic import OutputSet
+
+    opts = _plan_options(args)
+    pf = _read_problem(args.problem)
+    options = _solver_options(pf, opts)
+    _check_memory(pf, opts)
+    outputs = OutputSet({"--out": opts.out, "--plot": opts.plot})
+    try:
+        with outputs as tmp:
+            traj, sol = _solve(pf, options, opts)
+            _write(pf, traj, sol, tmp, opts)
+    except OSError as exc:
+        label = outputs.failed or "--out"
+        target = exc.filename if exc.filename is not None else outputs.targets[label]
+        raise CommandError(f"`{label}`: cannot write {target}: "
+                           f"{exc.strerror or exc}") from None
     jc = _listify(traj.jerk_cost)
+    wrote = f"{opts.out}" + (f" and {opts.plot}" if opts.plot is not None else "")
     print(f"planned {traj.x.size} nodes over {traj.duration:g} s; jerk integral {jc}; "
-          f"wrote {out}" + (f" and {args.plot}" if args.plot else ""), file=sys.stderr)
+          f"wrote {wrote}", file=sys.stderr)
     return 0
 
 
@@ -76,17 +252,19 @@ def _listify(x):
     return float(x) if np.ndim(x) == 0 else [float(v) for v in x]
 
 
-def add_commands(sub) -> None:
-    """Register ``plan`` and ``figures``."""
-    p = sub.add_parser("plan", help="plan from a problem file (JSON or YAML)")
-    p.add_argument("problem", help="problem file, .json or .yaml")
-    p.add_argument("--out", required=True, help="output file, .csv or .json")
-    p.add_argument("--rate", type=float, default=100.0, help="samples per second (100)")
-    p.add_argument("--plot", default=None, help="also write a plot (.png, .svg, .pdf)")
-    p.set_defaults(func=_cmd_plan)
-    p = sub.add_parser("figures", help="write the paper's Fig. 2 and Fig. 3")
-    p.add_argument("--out", required=True, help="output folder")
-    p.set_defaults(func=_cmd_figures)
+# --- the other commands --------------------------------------------------------------
+
+def _cmd_figures(args) -> int:
+    from .paper import write_figures
+
+    try:
+        paths = write_figures(args.out)
+    except OSError as exc:
+        raise CommandError(f"`--out`: cannot write {exc.filename or args.out}: "
+                           f"{exc.strerror or exc}") from None
+    for p in paths:
+        print(p)
+    return 0
 
 
 def _cmd_table1(args) -> int:
@@ -106,8 +284,28 @@ def _cmd_demo(args) -> int:
     return run_demo(args.out)
 
 
+def add_commands(sub) -> None:
+    """Register ``plan`` and ``figures``."""
+    p = sub.add_parser("plan", help="plan from a problem file (JSON or YAML)",
+                       description="Plan from a problem file; write samples as CSV or "
+                                   "JSON (and a plot). Errors: one line, exit status 2, "
+                                   "nothing written.")
+    p.add_argument("problem", help="problem file, .json, .yaml or .yml")
+    p.add_argument("--out", required=True,
+                   help="output file, .csv or .json (missing folders are created)")
+    p.add_argument("--rate", default="100", metavar="HZ", help="samples per second (100)")
+    p.add_argument("--plot", default=None, help="also write a plot (.png, .svg, .pdf)")
+    p.add_argument("--max-time", default=None, metavar="SECONDS",
+                   help="stop the solver after this wall time (Ipopt's max_wall_time)")
+    p.set_defaults(func=_cmd_plan)
+    p = sub.add_parser("figures", help="write the paper's Fig. 2 and Fig. 3")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=_cmd_figures)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    """The ``jerkocp`` argument parser (errors raise instead of exiting)."""
+    parser = _Parser(
         prog="jerkocp",
         description="Jerk-optimal robot joint motion planning (Lupu & Negroiu).",
     )
@@ -130,14 +328,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(prog, kind, message):
+    print(f"{prog}: {kind}: {' '.join(str(message).split())}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run ``jerkocp`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     try:
-        return args.func(args)
-    except CommandError as exc:
-        print(f"jerkocp {args.command}: error: {exc}", file=sys.stderr)
+        args = build_parser().parse_args(argv)
+    except _UsageError as exc:
+        _one_line(exc.prog, "error", exc)
         return 2
+    prog = f"jerkocp {args.command}"
+    with warnings.catch_warnings(record=True) as caught:
+        try:
+            status = args.func(args)
+        except CommandError as exc:
+            _one_line(prog, "error", exc)
+            return 2
+        except MemoryError:
+            _one_line(prog, "error", "out of memory (lower `--rate` or the number of nodes, "
+                                     "or the budget JERKOCP_MAX_MEMORY)")
+            return 2
+        except KeyboardInterrupt:
+            _one_line(prog, "error", "interrupted")
+            return 130
+    for text in dict.fromkeys(str(w.message) for w in caught):
+        _one_line(prog, "warning", text)
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover
