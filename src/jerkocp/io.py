@@ -540,13 +540,14 @@ def read_csv(path):
     if not lines:
         raise ValueError(f"`path` {path} is empty.")
     m, names, has_tau = _split_header(next(csv.reader(lines[:1])), path)
+    width = 1 + (5 if has_tau else 4) * m
+    rows = [line for line in lines[1:] if line.strip()]
     try:
-        data = np.loadtxt(lines[1:], delimiter=",", ndmin=2, dtype=float)
+        data = np.loadtxt(rows, delimiter=",", ndmin=2, dtype=float) if rows else None
     except ValueError as exc:
         raise ValueError(f"`path` {path}: {exc}.") from None
-    if data.shape[0] == 0 or data.shape[1] != 1 + (5 if has_tau else 4) * m:
-        raise ValueError(f"`path` {path} has no rows of {1 + (5 if has_tau else 4) * m} "
-                         "values.")
+    if data is None or data.shape[1] != width:
+        raise ValueError(f"`path` {path} has no rows of {width} values.")
     out = {"t": data[:, 0]}
     for b, key in enumerate(["q", "v", "a", "j"] + (["tau"] if has_tau else [])):
         out[key] = data[:, 1 + b * m:1 + (b + 1) * m]

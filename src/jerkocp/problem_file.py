@@ -140,7 +140,7 @@ def _yaml_map(loader, node):
         if dup:
             raise yaml.constructor.ConstructorError(
                 "while constructing a mapping", node.start_mark,
-                f"found the key {key!r} twice", key_node.start_mark)
+                f"found the key `{key}` twice", key_node.start_mark)
         seen.add(key)
     data = {}
     yield data
@@ -166,7 +166,7 @@ def _json_object(pairs):
     out = {}
     for key, value in pairs:
         if key in out:
-            raise ValueError(f"found the key {key!r} twice")
+            raise ValueError(f"found the key `{key}` twice")
         out[key] = value
     return out
 
@@ -253,7 +253,10 @@ def _float(x, name, allow_inf=False):
     try:
         v = float(x)
     except OverflowError:
-        digits = int(x.bit_length() * math.log10(2)) + 1
+        try:
+            digits = len(str(abs(x)))
+        except ValueError:  # beyond Python's int-to-text limit
+            digits = int(x.bit_length() * math.log10(2)) + 1
         raise ProblemError(f"field `{name}` is too large for a floating-point number "
                            f"(an integer of about {digits} digits)") from None
     if math.isnan(v):
