@@ -18,7 +18,8 @@ ITEMS = [
     ("jerkocp.paper", ["table1", "format_table1", "methods", "nelder_mead", "fig2_data",
                        "fig3_data"]),
     ("jerkocp.io", ["sample", "to_csv", "to_json", "to_joint_trajectory",
-                    "from_joint_trajectory", "load_problem", "solve_problem"]),
+                    "from_joint_trajectory", "read_csv", "read_json", "check_samples",
+                    "read_problem", "load_problem", "solve_problem"]),
     ("jerkocp.plotting", ["plot_trajectory", "plot_fig2", "plot_fig3", "save"]),
 ]
 METHODS = {"JerkPlanner": ["plan", "nodes", "empty_nodes"],

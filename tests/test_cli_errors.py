@@ -104,7 +104,7 @@ CASES = [
     Case("rate-underflow", plan("--rate", "1e-400"), r"`--rate` must be a positive finite"),
     Case("rate-1e8-csv", plan("--rate", "1e8"),
          r"`--rate` 1e\+08 Hz over 2 s gives 200000001 samples of 9 values as CSV, which "
-         r"would need about 53.6 GiB; the memory budget is 1 GiB \(set JERKOCP_MAX_MEMORY "
+         r"would need about 80.5 GiB; the memory budget is 1 GiB \(set JERKOCP_MAX_MEMORY "
          r"to change it\)\.$", sub=True),
     Case("rate-1e8-json", plan("--rate", "1e8", out="o.json"),
          r"`--rate` 1e\+08 Hz over 2 s gives 200000001 samples of 9 values as JSON"),

@@ -42,7 +42,7 @@ CASES = [
     ("sample-rate-nan", lambda d: io.sample(TRAJ, math.nan), ValueError, r"got nan\.$"),
     ("sample-rate-1e9", lambda d: io.sample(TRAJ, 1e9), ValueError,
      r"^`rate` 1e\+09 Hz over 2 s gives 2000000001 samples of 9 values, which would need "
-     r"about 402 GiB; the memory budget is 1 GiB \(set JERKOCP_MAX_MEMORY to change it\)\.$"),
+     r"about 671 GiB; the memory budget is 1 GiB \(set JERKOCP_MAX_MEMORY to change it\)\.$"),
     ("sample-rate-1e308", lambda d: io.sample(TRAJ, 1e308), ValueError,
      r"^`rate` 1e\+308 Hz over 2 s gives inf samples"),
     ("sample-not-a-trajectory", lambda d: io.sample(5, 10), TypeError,
@@ -50,7 +50,7 @@ CASES = [
     ("check-samples", lambda d: io.check_samples(2.0, 1e9, 9, "csv", "--rate"), ValueError,
      r"^`--rate` 1e\+09 Hz over 2 s gives 2000000001 samples of 9 values as CSV"),
     ("csv-rate-1e9", lambda d: io.to_csv(TRAJ, d / "o.csv", 1e9), ValueError,
-     r"^`rate` 1e\+09 Hz .* as CSV, which would need about 536 GiB"),
+     r"^`rate` 1e\+09 Hz .* as CSV, which would need about 805 GiB"),
     ("csv-path-int", lambda d: io.to_csv(TRAJ, 123, 10), TypeError,
      r"^`path` must be a file path or a text file, got int\.$"),
     ("csv-path-empty", lambda d: io.to_csv(TRAJ, "", 10), ValueError,
@@ -202,7 +202,7 @@ def test_a_bad_memory_budget_is_named(tmp_path, monkeypatch):
                                          r"512M or 4G, got 'plenty'\.$"):
         io.sample(TRAJ, 10.0)
     monkeypatch.setenv("JERKOCP_MAX_MEMORY", "1K")
-    with pytest.raises(ValueError, match=r"which would need about 6.19 KiB; the memory "
+    with pytest.raises(ValueError, match=r"which would need about 9.28 KiB; the memory "
                                          r"budget is 1 KiB"):
         io.to_csv(TRAJ, tmp_path / "o.csv", 10.0)
     assert list(tmp_path.iterdir()) == []

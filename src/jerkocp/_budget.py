@@ -21,12 +21,13 @@ __all__ = ["DEFAULT_BUDGET", "ENV_VAR", "BYTES_PER", "budget", "check", "format_
 DEFAULT_BUDGET = 2**30
 ENV_VAR = "JERKOCP_MAX_MEMORY"
 
-#: estimated peak bytes per unit (measured with ``ru_maxrss``; rounded up)
+#: estimated peak bytes per unit (measured with ``ru_maxrss``, torques included,
+#: and rounded up)
 BYTES_PER = {
-    "sample value": 24,       # io.sample: the arrays and the spline evaluation's temporaries
-    "csv value": 32,          # the arrays plus one chunk of text
-    "json value": 64,         # the arrays plus the returned document's Python floats
-    "message value": 96,      # to_joint_trajectory: one dict and list per point
+    "sample value": 40,       # io.sample: the arrays, the spline's and torques' temporaries
+    "csv value": 48,          # the samples plus one chunk of text
+    "json value": 96,         # the samples plus the returned document's Python floats
+    "message value": 128,     # to_joint_trajectory: one dict and list per point
     "node": 96,               # the closed form, per node and joint
     "nlp node": 65536,        # the NLP (CasADi + Ipopt), per node and joint
     "plot point": 64,         # matplotlib, per plotted point and panel

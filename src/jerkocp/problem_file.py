@@ -19,7 +19,8 @@ Problem files use the names of the Python API::
 YAML is read with the YAML 1.2 core schema: ``1e-2`` and ``1e3`` are numbers (PyYAML's
 YAML 1.1 default reads them as strings), ``yes``/``no``/``on``/``off`` are strings,
 ``010`` is ten. A key given twice is an error in YAML and JSON alike. Numbers must be
-finite except in ``limits`` (``.inf`` or ``Infinity``: no limit).
+finite and not NaN (in ``limits`` an infinity is left to :class:`jerkocp.Limits` to
+judge).
 
 ``joints`` names the joints in the order of the per-joint lists. With a ``robot`` it
 must be the model's joint names in the model's order (it is a check, so that a file
