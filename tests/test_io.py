@@ -224,6 +224,29 @@ def test_an_impossible_target_is_an_oserror_naming_it(traj, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["file"]
 
 
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
+                    reason="root may write any file")
+def test_a_read_only_target_is_refused_not_replaced(traj, tmp_path):
+    old = tmp_path / "old.csv"
+    old.write_text("keep")
+    old.chmod(0o444)
+    with pytest.raises(PermissionError):
+        io.to_csv(traj, old, 10.0)
+    assert old.read_text() == "keep" and [p.name for p in tmp_path.iterdir()] == ["old.csv"]
+
+
+def test_a_target_we_may_not_write_is_refused_even_as_root(traj, tmp_path, monkeypatch):
+    old = tmp_path / "old.csv"
+    old.write_text("keep")
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False if os.fspath(p) == str(old)
+                        else real_access(p, mode))
+    with pytest.raises(PermissionError) as info:
+        io.to_csv(traj, old, 10.0)
+    assert info.value.filename == str(old)
+    assert old.read_text() == "keep" and [p.name for p in tmp_path.iterdir()] == ["old.csv"]
+
+
 def _write(tmp_path, text, name="p.yaml"):
     path = tmp_path / name
     path.write_text(text)

@@ -6,7 +6,8 @@ the temporaries, and any folder created for them, are removed: no output at all.
 
 * Missing folders on the way to a target are created (and removed again on failure).
 * A new file gets the mode the umask gives (``0o666 & ~umask``), like ``open(path,
-  "w")``; an existing file keeps its mode (and its owner and group when allowed).
+  "w")``; an existing file keeps its mode (and its owner and group when allowed), and
+  one we may not write is refused, as ``open(path, "w")`` would refuse it.
 * A symbolic link at the target stays a link: the file it points to is replaced (a
   dangling link gets its target created). A target with several hard links is
   replaced, so the other names keep the old content.
@@ -91,8 +92,11 @@ class OutputSet:
             raise _fail(errno.ELOOP, path)
         if os.path.isdir(real):
             raise _fail(errno.EISDIR, path)
-        if os.path.lexists(real) and not stat.S_ISREG(os.stat(real).st_mode):
-            raise OSError(errno.EINVAL, "not a regular file", path)
+        if os.path.lexists(real):
+            if not stat.S_ISREG(os.stat(real).st_mode):
+                raise OSError(errno.EINVAL, "not a regular file", path)
+            if not os.access(real, os.W_OK):  # a read-only file is not replaced either
+                raise _fail(errno.EACCES, path)
         for other, done in self._real.items():
             if done == real:
                 raise OSError(errno.EINVAL, f"the same file as {other}", path)
