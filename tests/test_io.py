@@ -146,7 +146,7 @@ def test_a_real_robot_solution_gives_efforts_everywhere(robot_solution, tmp_path
     np.testing.assert_allclose(np.array([p["effort"] for p in msg["points"]]),
                                sol.torque(t), rtol=1e-12, atol=1e-9)
     names = getattr(sol, "joint_names", None) or [f"joint_{i + 1}" for i in range(6)]
-    assert msg["joint_names"] == names
+    assert msg["joint_names"] == list(names)
     s = io.to_csv(sol, tmp_path / "o.csv", 10.0)
     np.testing.assert_array_equal(io.read_csv(tmp_path / "o.csv")["tau"], s["tau"])
     np.testing.assert_array_equal(s["tau"], sol.torque(s["t"]))
