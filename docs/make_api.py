@@ -11,7 +11,8 @@ from pathlib import Path
 
 ITEMS = [
     ("jerkocp", ["ClampedCubicSpline", "minimize_jerk", "minimize_jerk_dense", "JerkPlanner",
-                 "Limits", "JerkProblem", "TimeJerkProblem", "Solution", "inverse_dynamics",
+                 "Limits", "JerkProblem", "TimeJerkProblem", "time_optimal",
+                 "TimeOptimalProblem", "Solution", "inverse_dynamics",
                  "JerkOCPError", "InfeasibleError", "SolverError"]),
     ("jerkocp.laws", ["trigonometric", "cubic", "quintic", "minimum_jerk"]),
     ("jerkocp.robots", ["appendix_a", "load", "urdf_path", "example_robot_data_dir"]),
@@ -27,6 +28,7 @@ METHODS = {"JerkPlanner": ["plan", "nodes", "empty_nodes"],
                            "jerk", "torque", "jerk_integrals", "subject_to", "add_cost"],
            "Limits": ["resolve", "replace", "from_model"],
            "TimeJerkProblem": ["solve"],
+           "TimeOptimalProblem": ["solve"],
            "Solution": ["torque"]}
 
 

@@ -15,6 +15,7 @@ from .exceptions import InfeasibleError, JerkOCPError, SolverError
 from .ocp.limits import Limits
 from .ocp.problem import JerkProblem
 from .ocp.solve import Solution
+from .ocp.time_optimal import TimeOptimalProblem, time_optimal
 from .ocp.time_problem import TimeJerkProblem
 from .paper.dense import minimize_jerk_dense
 
@@ -29,6 +30,8 @@ __all__ = [
     "JerkProblem",
     "Solution",
     "TimeJerkProblem",
+    "TimeOptimalProblem",
+    "time_optimal",
     "inverse_dynamics",
     "robots",
     "dynamics",

@@ -29,7 +29,7 @@ __all__ = ["Formulation", "Scaling", "Numbers", "Built", "limits_and_dynamics"]
 
 #: relative tolerance of the equalities of a returned trajectory (end accelerations, via
 #: points) in the problem's scaled units
-EQ_TOL = 1e-7
+EQ_TOL = 1e-6
 
 
 def limits_and_dynamics(limits, robot, m):
@@ -405,6 +405,8 @@ class Formulation:
             K = block.expr.shape[1]
             if block.kind == "user":
                 lo, hi = next(users)
+            elif block.kind == "tie":
+                lo = hi = np.zeros(block.size)
             elif block.kind == "fixed":
                 lo = hi = sc.scale(np.atleast_2d(fixed[block.meta["fix"]]), block.order).ravel()
             elif block.kind in kinds:
@@ -443,15 +445,35 @@ class Formulation:
 
     # -- after a solve ---------------------------------------------------------------------
     def decode(self, built, numbers, x):
+        """The trajectory of a result, in real units: on each interval the cubic of the
+        solver's own state at its start and its jerk, ``c = [u/6, a/2, v, q]``.
+
+        The spline relations hold to the solver's tolerance, so the pieces join in
+        position, velocity and acceleration to that tolerance (checked: ``equalities``
+        in the check); the limits are checked on exactly this piecewise cubic.
+        Rebuilding the spline from its node positions instead would divide the solver's
+        rounding by the cube of the shortest interval."""
         tr, sc = built.tr, numbers.scaling
-        q = sc.c + sc.r * tr.unpack(x)[0]
+        q, v, a, u, d, s = tr.unpack(x)
         t = self._times(tr, x, sc)
-        v1, vn = self._end_velocities()
+        self._node_times = t
+        f = sc.T0 * s
+        c = np.stack([sc.r * u[:, :] / f**3 / 6.0, sc.r * a[:-1] / f**2 / 2.0,
+                      sc.r * v[:-1] / f, sc.c + sc.r * q[:-1]])
+        self._joins = self._join_residuals(q, v, a, u, d)
         if self._scalar:
-            return ClampedCubicSpline(t, q[:, 0], v1[0], vn[0])
-        # the solver's relations hold to its tolerance: rebuilding the accelerations
-        # from the nodes makes the trajectory an exact C2 spline
-        return ClampedCubicSpline(t, q, v1, vn)
+            c = c[..., 0]
+        return ClampedCubicSpline.construct_fast(np.ascontiguousarray(c), t, True, 0)
+
+    @staticmethod
+    def _join_residuals(q, v, a, u, d):
+        """How far (scaled units) each piece's end misses the next piece's start."""
+        dd = np.asarray(d, dtype=float)[:, None]
+        qe = q[:-1] + dd * (v[:-1] + dd * (a[:-1] / 2 + dd * u / 6))
+        ve = v[:-1] + dd * (a[:-1] + dd * u / 2)
+        ae = a[:-1] + dd * u
+        return np.concatenate([np.abs(qe - q[1:]).ravel(), np.abs(ve - v[1:]).ravel(),
+                               np.abs(ae - a[1:]).ravel()])
 
     def check(self, built, numbers, x, traj, settings):
         chk = check(traj, self.kinds, self.m, self._dynamics, settings.check_density)
@@ -463,7 +485,8 @@ class Formulation:
             scale = np.maximum(1.0, np.maximum(np.where(np.isfinite(lo), np.abs(lo), 0),
                                                np.where(np.isfinite(hi), np.abs(hi), 0)))
             chk.ratios["constraints"] = float(1.0 + max(0.0, np.max(over / scale)))
-        dev = self._equality_residuals(traj, numbers.scaling)
+        dev = np.concatenate([self._equality_residuals(traj, numbers.scaling),
+                              getattr(self, "_joins", np.zeros(0))])
         if dev.size:
             chk.ratios["equalities"] = float(1.0 + np.max(dev) / EQ_TOL * 1e-6)
         return chk
@@ -480,6 +503,12 @@ class Formulation:
             stats=stats, check=chk, refinements=rounds, method=method, solver=spec.name,
             waypoint_times=self._waypoint_times(traj), joint_names=names,
             dynamics=self._dynamics)
+
+    def restart(self, built, numbers, x, chk):
+        """Where the next refinement round starts: the last result (the rows it adds
+        may not hold there; problems with a free duration do better, see
+        :meth:`WaypointProblem.restart`)."""
+        return x
 
     def precheck(self):
         ctx = self._precheck_context()

@@ -256,5 +256,5 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         if new is None:
             raise violation_error(chk, bad, rounds, status, stats)
         ref = new
-        x0 = x
+        x0 = problem.restart(built, numbers, x, chk)
         rounds += 1

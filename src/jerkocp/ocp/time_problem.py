@@ -1,6 +1,7 @@
-"""Timing through given waypoints: :class:`TimeJerkProblem` (Gasparetto and Zanotto's
-setting, ``min k_T T + k_J sum J``) on the shared transcription with free interval
-durations.
+"""Timing through given waypoints on the shared transcription with free interval
+durations: :class:`TimeJerkProblem` (Gasparetto and Zanotto's setting, ``min k_T T + k_J
+sum J``) and :func:`time_optimal` (the shortest motion, then the smoothest within a
+slack).
 
 Between consecutive waypoints the spline has ``subdivisions`` intervals whose inner node
 positions are free: the path between waypoints is the planner's to choose. Limits hold
@@ -27,7 +28,7 @@ from .solve import deprecated_settings, solve_checked, split_settings
 from .solvers import SolverSpec
 from .transcription import FREE
 
-__all__ = ["TimeJerkProblem", "spline_through"]
+__all__ = ["TimeJerkProblem", "WaypointProblem", "spline_through"]
 
 
 def as_waypoints(waypoints, robot):
@@ -86,47 +87,17 @@ def spline_through(t, fixed, q_fixed, v_start, v_end, a_start=None, a_end=None):
     return ClampedCubicSpline(t, q, v_start, v_end)
 
 
-class TimeJerkProblem(Formulation):
-    """Choose the interval durations through fixed waypoints: min ``k_T T + k_J sum J``.
-
-    Parameters
-    ----------
-    waypoints : array_like, shape (n,) or (n, n_dof)
-        The positions to pass, n >= 2, in order.
-    v_start, v_end : float or array_like, optional
-        End velocities (default 0).
-    time_weight : float
-        ``k_T`` > 0, the price of one second.
-    jerk_weight : float, optional
-        ``k_J`` > 0 (default 1), the price of the jerk integral (summed over joints).
-    limits : Limits, optional
-        Velocity, acceleration, jerk, position and (with ``robot``) torque limits.
-    robot : pinocchio.Model, casadi.Function or callable, optional
-        Inverse dynamics for torque limits.
-    a_start, a_end : float or array_like, optional
-        Fixed end accelerations (``None``, the default: free).
-    subdivisions : int, optional
-        Spline intervals between consecutive waypoints (default 1: every node is a
-        waypoint); their inner node positions are free.
-    initial_times : array_like, shape (n,), optional
-        Strictly increasing waypoint times to start from (and whose first entry is kept);
-        by default a guess from the limits and the price of time.
-
-    Examples
-    --------
-    >>> import jerkocp as jk
-    >>> sol = jk.TimeJerkProblem([0.2, 0.8], time_weight=1.0).solve()
-    >>> round(sol.duration, 4)  # minimises T + 144 dq^2 / T^5: T = (720 dq^2)^(1/6)
-    2.5251
-    """
+class WaypointProblem(Formulation):
+    """What the waypoint problems share: waypoints (fixed node positions) with
+    ``subdivisions`` free intervals between them, free interval durations, end states,
+    the first guess and the scaling."""
 
     timing = FREE
     lazy_hull = True
+    default_subdivisions = 1
 
-    def __init__(self, waypoints, v_start=0.0, v_end=0.0, *, time_weight, jerk_weight=1.0,
-                 limits=None, robot=None, a_start=None, a_end=None, subdivisions=1,
-                 initial_times=None, **deprecated):
-        self._settings = deprecated_settings(deprecated, type(self).__name__)
+    def _init_waypoints(self, waypoints, v_start, v_end, a_start, a_end, limits, robot,
+                        subdivisions, initial_times):
         q2, self._scalar = as_waypoints(waypoints, robot)
         nw, m = q2.shape
         jd = as_joint_values(m, "`waypoints`", v_start=v_start, v_end=v_end,
@@ -134,11 +105,10 @@ class TimeJerkProblem(Formulation):
         self.waypoints = q2
         self.n_dof = self.m = m
         self._v = jd.values
+        if subdivisions is None:
+            subdivisions = self.default_subdivisions
         self.subdivisions = as_count(subdivisions, "subdivisions", 1)
         self.n = (nw - 1) * self.subdivisions + 1
-        self.time_weight = None if time_weight is None else as_positive(time_weight,
-                                                                         "time_weight")
-        self.jerk_weight = as_positive(jerk_weight, "jerk_weight")
         self._init_common(limits, robot, m)
         self._t0, self._h0 = self._initial(initial_times, nw)
         fixed_acc = sum(self._v[k] is not None for k in ("a_start", "a_end"))
@@ -189,6 +159,7 @@ class TimeJerkProblem(Formulation):
         return np.r_[(tw[:-1, None] + h[:, None] * frac).ravel(), tw[-1]]
 
     def _through(self, h):
+        """The jerk-optimal spline through the waypoints with segment durations ``h``."""
         t = self._grid(h)
         k = self.subdivisions
         v = self._v
@@ -199,38 +170,66 @@ class TimeJerkProblem(Formulation):
                                v["v_end"])
         return s
 
-    def _ratio(self, s):
-        """How much a uniform slow-down needs to stretch ``s`` to meet the kinematic limits."""
+    def _segment_ratios(self, s):
+        """Per segment: the uniform slow-down (> 1) or speed-up (< 1) that would bring the
+        segment's worst kinematic limit to exactly its bound."""
         ev = Evaluation(s)
-        factor = 1.0
+        k = self.subdivisions
+        nseg = self.waypoints.shape[0] - 1
+        lam = np.zeros(nseg)
+        for kind in self.kinds:
+            if kind.order not in (1, 2, 3):
+                continue
+            lim = kind.limit
+            if kind.order == 1:
+                nodes = np.abs(ev.node_values(1))
+                inner = np.nan_to_num(np.abs(ev.interior_extrema_velocity()))
+                per = np.maximum(np.maximum(nodes[:-1], nodes[1:]), inner)
+            elif kind.order == 2:
+                nodes = np.abs(ev.node_values(2))
+                per = np.maximum(nodes[:-1], nodes[1:])
+            else:
+                per = np.abs(ev.jerks())
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.where(np.isfinite(lim), per / lim, 0.0).max(axis=1)
+            lam = np.maximum(lam, r.reshape(nseg, k).max(axis=1) ** (1.0 / kind.order))
+        return lam
+
+    def _stretched(self, h, f=None):
+        """``h`` slowed down uniformly until the guess meets the kinematic limits."""
+        for _ in range(4):
+            lam = self._segment_ratios(self._through(h))
+            worst = float(lam.max()) if lam.size else 0.0
+            if worst <= 1.0:
+                break
+            h = h * worst * 1.001
+        return h
+
+    def restart(self, built, numbers, x, chk):
+        """The last result slowed down uniformly until the limits it exceeded hold, with a
+        margin for the conservativeness of the hull rows being added (velocity, jerk and
+        acceleration fall as the 1st, 2nd and 3rd power of the slow-down): a feasible
+        start, from which the refined problem converges where an infeasible one may not."""
+        lam = 1.0
         for kind in self.kinds:
             if kind.order in (1, 2, 3):
-                _, _, ratio = kind.peaks(ev)[kind.name]
-                if ratio and ratio > 1:
-                    factor = max(factor, ratio ** (1.0 / kind.order))
-        return factor
-
-    def _guess_durations(self):
-        """Segment durations of the first guess."""
-        if self._h0 is not None:
-            return self._h0
-        if self._guess_cache is not None:
-            return self._guess_cache
-        h = self._segment_needs()
-        s = self._through(h)
-        # the price of time against the jerk integral: J ~ 1/lambda^5 under a uniform
-        # slow-down, so k_T T lambda + k_J J / lambda^5 is least at this lambda
-        J = self.jerk_weight * float(np.sum(s.jerk_cost))
-        T = float(np.sum(h))
-        lam = (5.0 * J / (self.time_weight * T)) ** (1.0 / 6.0) if J > 0 else 1.0
-        h = h * lam
-        for _ in range(3):
-            f = self._ratio(self._through(h))
-            if f <= 1.0:
-                break
-            h = h * f * 1.001
-        self._guess_cache = h
-        return h
+                for key in kind.keys:
+                    ratio = chk.ratios.get(key, 0.0)
+                    if ratio > 1.0:
+                        lam = max(lam, (1.05 * ratio) ** (1.0 / kind.order))
+        if lam == 1.0:
+            return x
+        tr = built.tr
+        out = np.array(x, dtype=float)
+        for what, power in (("v", 1), ("a", 2), ("u", 3)):
+            idx = tr.index(what).ravel()
+            out[idx] = out[idx] / lam**power
+        out[tr.index("d")] *= lam
+        # the fixed end values stay where they are (at rest they are unchanged anyway)
+        lbx, ubx = numbers.inputs["lbx"], numbers.inputs["ubx"]
+        fixed = lbx == ubx
+        out[fixed] = lbx[fixed]
+        return out
 
     # ------------------------------------------------------------------ Formulation hooks
     def _fixed_nodes(self):
@@ -253,28 +252,19 @@ class TimeJerkProblem(Formulation):
         return out
 
     def _structure(self):
-        return (self.subdivisions, self._v["a_start"] is None, self._v["a_end"] is None,
-                self.time_weight is None)
+        return (self.subdivisions, self._v["a_start"] is None, self._v["a_end"] is None)
 
-    def _objective(self, tr):
-        return ca.dot(tr.param("wn"), tr.jerk_integrals()) + tr.param("kt") * tr.duration()
+    def _time_unit(self, total):
+        """The time unit of the solve: a segment's mean duration, so that the scaled
+        velocities, accelerations and jerks are of order one however many waypoints
+        there are (the whole duration would make them grow with its powers)."""
+        return total / (self.waypoints.shape[0] - 1)
 
-    def _scaling(self, settings):
-        h = self._guess_durations()
-        T0 = float(np.sum(h))
+    def _base_scaling(self, T0):
         v = self._v
         extra = [v["v_start"] * T0, v["v_end"] * T0]
         extra += [v[k] * T0**2 for k in ("a_start", "a_end") if v[k] is not None]
-        c, r = scale_positions(self.waypoints, extra)
-        s = self._through(h)
-        w = np.full(self.m, self.jerk_weight)
-        J = float(np.dot(w, np.atleast_1d(s.jerk_cost)))
-        F0 = J + self.time_weight * T0
-        unit = float(np.sum(w * r**2)) / T0**5
-        if not (np.isfinite(F0) and F0 > 1e-12 * unit):
-            F0 = unit
-        return Scaling(c, r, T0, w * r**2 / (T0**5 * F0), self.time_weight * T0 / F0,
-                       1.0 / F0, F0)
+        return scale_positions(self.waypoints, extra)
 
     def _guess(self, settings, sc):
         return self._through(self._guess_durations())
@@ -287,7 +277,7 @@ class TimeJerkProblem(Formulation):
         return self._v["v_start"], self._v["v_end"]
 
     def _waypoint_times(self, traj):
-        return traj.x[::self.subdivisions].copy()
+        return self._node_times[::self.subdivisions].copy()
 
     def _precheck_context(self):
         v = self._v
@@ -303,7 +293,86 @@ class TimeJerkProblem(Formulation):
                 dev.append(np.abs(sc.scale(np.atleast_1d(traj(t, 2)) - self._v[key], 2)))
         return np.concatenate(dev) if dev else np.zeros(0)
 
-    # ------------------------------------------------------------------ solving
+
+class TimeJerkProblem(WaypointProblem):
+    """Choose the interval durations through fixed waypoints: min ``k_T T + k_J sum J``.
+
+    Parameters
+    ----------
+    waypoints : array_like, shape (n,) or (n, n_dof)
+        The positions to pass, n >= 2, in order.
+    v_start, v_end : float or array_like, optional
+        End velocities (default 0).
+    time_weight : float
+        ``k_T`` > 0, the price of one second. The optimum is reached wherever it lies
+        (no bound on the duration).
+    jerk_weight : float, optional
+        ``k_J`` > 0 (default 1), the price of the jerk integral (summed over joints).
+    limits : Limits, optional
+        Velocity, acceleration, jerk, position and (with ``robot``) torque limits.
+    robot : pinocchio.Model, casadi.Function or callable, optional
+        Inverse dynamics for torque limits.
+    a_start, a_end : float or array_like, optional
+        Fixed end accelerations (``None``, the default: free).
+    subdivisions : int, optional
+        Spline intervals between consecutive waypoints (default 1: every node is a
+        waypoint); their inner node positions are free.
+    initial_times : array_like, shape (n,), optional
+        Strictly increasing waypoint times to start from (and whose first entry is kept);
+        by default a guess from the limits and the price of time.
+
+    Examples
+    --------
+    >>> import jerkocp as jk
+    >>> sol = jk.TimeJerkProblem([0.2, 0.8], time_weight=1.0).solve()
+    >>> round(sol.duration, 4)  # minimises T + 144 dq^2 / T^5: T = (720 dq^2)^(1/6)
+    2.5251
+    """
+
+    def __init__(self, waypoints, v_start=0.0, v_end=0.0, *, time_weight, jerk_weight=1.0,
+                 limits=None, robot=None, a_start=None, a_end=None, subdivisions=1,
+                 initial_times=None, **deprecated):
+        self._settings = deprecated_settings(deprecated, type(self).__name__)
+        self.time_weight = as_positive(time_weight, "time_weight")
+        self.jerk_weight = as_positive(jerk_weight, "jerk_weight")
+        self._init_waypoints(waypoints, v_start, v_end, a_start, a_end, limits, robot,
+                             subdivisions, initial_times)
+
+    def _guess_durations(self):
+        """Segment durations of the first guess: the limits' needs, scaled to the
+        least of ``k_T T + k_J J`` under a uniform slow-down, then slowed down until the
+        guess meets the kinematic limits."""
+        if self._h0 is not None:
+            return self._h0
+        if self._guess_cache is not None:
+            return self._guess_cache
+        h = self._segment_needs()
+        s = self._through(h)
+        # J ~ 1/lambda^5 under a uniform slow-down by lambda: k_T T lambda + k_J J /
+        # lambda^5 is least at this lambda
+        J = self.jerk_weight * float(np.sum(s.jerk_cost))
+        T = float(np.sum(h))
+        lam = (5.0 * J / (self.time_weight * T)) ** (1.0 / 6.0) if J > 0 else 1.0
+        self._guess_cache = self._stretched(h * lam)
+        return self._guess_cache
+
+    def _objective(self, tr):
+        return ca.dot(tr.param("wn"), tr.jerk_integrals()) + tr.param("kt") * tr.duration()
+
+    def _scaling(self, settings):
+        h = self._guess_durations()
+        T0 = self._time_unit(float(np.sum(h)))
+        c, r = self._base_scaling(T0)
+        s = self._through(h)
+        w = np.full(self.m, self.jerk_weight)
+        J = float(np.dot(w, np.atleast_1d(s.jerk_cost)))
+        F0 = J + self.time_weight * T0
+        unit = float(np.sum(w * r**2)) / T0**5
+        if not (np.isfinite(F0) and F0 > 1e-12 * unit):
+            F0 = unit
+        return Scaling(c, r, T0, w * r**2 / (T0**5 * F0), self.time_weight * T0 / F0,
+                       1.0 / F0, F0)
+
     def solve(self, *, warm_start=True, verbose=False, **options):
         """Solve with Ipopt and return a :class:`~jerkocp.Solution` whose ``times`` are the
         optimal node times and ``waypoint_times`` when each waypoint is passed.

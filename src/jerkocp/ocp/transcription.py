@@ -288,6 +288,16 @@ class Transcription:
             expr = expr / self.s**order
         self.add_block(kind, "hull", expr, order)
 
+    def tie_durations(self, k):
+        """Make the ``k`` intervals of every segment (``k`` consecutive intervals) equally
+        long: rows ``d_i - d_{i+1} = 0`` (free timing)."""
+        if self.timing != FREE or k < 2:
+            return
+        ni = self.n - 1
+        first = np.arange(ni).reshape(-1, k)[:, :-1].ravel()
+        self.add_block("tie", "durations", self.D[:, list(first)] - self.D[:, list(first + 1)],
+                       None)
+
     # -- assembly ----------------------------------------------------------------------
     def g(self, blocks=None):
         """All constraint rows: the relations, then every block's ``vec``."""

@@ -1,0 +1,181 @@
+"""The shortest motion through waypoints that meets the limits: :func:`time_optimal`.
+
+Between waypoints the spline has ``subdivisions`` intervals (default 4) whose node
+positions are free, the path between waypoints being the planner's to choose, and whose
+durations are one free duration per segment, shared by its intervals. Four equal
+intervals are enough for the jerk-limited bang-bang profile ``+j, -j, -j, +j`` of a
+rest-to-rest move to be a cubic spline, so one segment reaches the jerk limit's minimum
+time exactly; more intervals buy little and cost solve time. Sharing the duration within
+a segment removes the degeneracy of intervals the optimum would collapse, which makes
+Ipopt converge in a few tens of iterations instead of hundreds (through 51 random
+waypoints: 33 against 182-320, for a duration 1.4 % longer than with every interval
+free). The objective is
+the duration; with ``slack`` > 0 a second solve keeps the duration within ``(1 + slack)``
+of the minimum and minimises the jerk integral there (lexicographic: "1 % slower, much
+smoother").
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .._validation import as_array
+from .formulation import Scaling
+from .solve import SolveSettings, solve_checked, split_settings
+from .solvers import SolverSpec
+from .time_problem import WaypointProblem
+
+__all__ = ["TimeOptimalProblem", "time_optimal"]
+
+
+class TimeOptimalProblem(WaypointProblem):
+    """The shortest motion through every waypoint that meets the limits in continuous
+    time, starting and ending in the given state (see :func:`time_optimal`)."""
+
+    default_subdivisions = 4
+
+    def __init__(self, waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0,
+                 a_start=0.0, a_end=0.0, slack=0.0, subdivisions=None, initial_times=None):
+        self._settings = SolveSettings()
+        sl = as_array(slack, "slack")
+        if sl.ndim or not np.isfinite(sl) or sl < 0:
+            raise ValueError(f"`slack` must be a finite number >= 0, got {slack!r}.")
+        self.slack = float(sl)
+        if limits is None:
+            raise TypeError("`limits` is required: the shortest motion needs limits.")
+        self._init_waypoints(waypoints, v_start, v_end, a_start, a_end, limits, robot,
+                             subdivisions, initial_times)
+        if not any((k.order in (1, 2, 3) or k.needs_robot)
+                   and np.any(np.isfinite(getattr(k, "limit", np.inf)))
+                   for k in self.kinds):
+            raise ValueError("`limits` must bound velocity, acceleration, jerk or torque: "
+                             "with positions alone the shortest motion takes no time.")
+        self._phase = "time"
+        self._cap = None
+        self._start = None
+
+    # ------------------------------------------------------------------ the first guess
+    def _guess_durations(self):
+        """The limits' needs per segment, retimed a few rounds (each segment slowed
+        down or sped up towards its own worst limit), then slowed down uniformly until
+        the guess meets every kinematic limit."""
+        if self._h0 is not None:
+            return self._h0
+        if self._guess_cache is not None:
+            return self._guess_cache
+        h = self._stretched(self._segment_needs())
+        for _ in range(6):
+            lam = self._segment_ratios(self._through(h))
+            if not lam.size or np.all(lam == 0):
+                break
+            h = h * np.maximum(lam, 1e-3) ** 0.7
+        self._guess_cache = self._stretched(h)
+        return self._guess_cache
+
+    def _guess(self, settings, sc):
+        if self._start is not None:
+            return self._start
+        return super()._guess(settings, sc)
+
+    # ------------------------------------------------------------------ Formulation hooks
+    def _structure(self):
+        return super()._structure() + (self._phase,)
+
+    def _objective(self, tr):
+        J = ca.dot(tr.param("wn"), tr.jerk_integrals())
+        if self._phase == "time":
+            return tr.param("kt") * tr.duration()
+        return J
+
+    def _extra_blocks(self, tr):
+        tr.tie_durations(self.subdivisions)
+        if self._phase == "jerk":
+            tr.add_block("duration", "cap", ca.reshape(tr.duration(), 1, 1), None)
+
+    def _extra_bounds(self, block, sc):
+        return np.array([-np.inf]), np.array([self._cap / sc.T0])
+
+    def _scaling(self, settings):
+        total = (self._start.duration if self._start is not None
+                 else float(np.sum(self._guess_durations())))
+        T0 = self._time_unit(total)
+        c, r = self._base_scaling(T0)
+        nseg = self.waypoints.shape[0] - 1
+        if self._phase == "time":  # the duration in units of the first guess's
+            return Scaling(c, r, T0, np.zeros(self.m), 1.0 / nseg, 0.0, T0 * nseg)
+        J = float(np.sum(np.atleast_1d(self._start.jerk_cost)))
+        unit = float(np.sum(r**2)) / T0**5
+        F0 = J if np.isfinite(J) and J > 1e-12 * unit else unit
+        return Scaling(c, r, T0, r**2 / (T0**5 * F0), 0.0, 1.0 / F0, F0)
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, *, warm_start=True, verbose=False, **options):
+        """The shortest motion (and, with ``slack``, the smoothest within it); see
+        :func:`time_optimal`."""
+        settings, options = split_settings(
+            self._settings.replace(warm_start=warm_start, verbose=verbose), dict(options))
+        # the barrier parameter follows the progress (Mehrotra's rule): a fixed decrease
+        # from 0.1 first slows the whole motion down, then takes it back in many steps
+        options.setdefault("mu_strategy", "adaptive")
+        spec = SolverSpec("ipopt", options, verbose)
+        self.precheck()
+        self._phase, self._start, self._cap = "time", None, None
+        fastest = solve_checked(self, spec, settings)
+        if self.slack == 0.0:
+            return fastest
+        self._phase, self._start = "jerk", fastest.trajectory
+        self._cap = fastest.duration * (1.0 + self.slack)
+        try:
+            smooth = solve_checked(self, spec, settings.replace(warm_start=True))
+        finally:
+            self._phase, self._start = "time", None
+        return smooth
+
+
+def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_start=0.0,
+                 a_end=0.0, slack=0.0, subdivisions=None, **options):
+    """The shortest motion through every waypoint that meets the limits in continuous time.
+
+    Parameters
+    ----------
+    waypoints : array_like, shape (n,) or (n, n_dof)
+        The positions to pass, in order (rows: waypoints, columns: joints), n >= 2.
+    limits : Limits
+        Velocity, acceleration, jerk and position limits, and torque limits with
+        ``robot``; at least one of velocity, acceleration, jerk or torque.
+    robot : pinocchio.Model, casadi.Function or callable, optional
+        Inverse dynamics for torque limits.
+    v_start, v_end : float or array_like, optional
+        End velocities (default 0: at rest).
+    a_start, a_end : float or array_like or None, optional
+        End accelerations (default 0: no torque step at start or stop); ``None`` frees
+        one.
+    slack : float, optional
+        ``slack`` > 0: the duration may exceed the minimum by that fraction, and within
+        it the jerk integral is minimised (a second solve).
+    subdivisions : int, optional
+        Spline intervals between consecutive waypoints (default 4), whose node positions
+        are free and which share one free duration per segment.
+    **options
+        Solve settings (``torque_samples``, ``check_density``, ``max_refinements``,
+        ``torque_margin``, ``hull_splits``), then Ipopt options.
+
+    Returns
+    -------
+    Solution
+        ``waypoint_times`` says when each waypoint is passed; ``objective`` is the
+        duration of the fastest motion (the jerk integral with ``slack``).
+
+    Examples
+    --------
+    >>> import jerkocp as jk
+    >>> sol = jk.time_optimal([0.0, 1.0], limits=jk.Limits(max_jerk=4.0))
+    >>> round(sol.duration, 6)  # the bang-bang jerk profile: T = (32 dq / max_jerk)^(1/3)
+    2.0
+    """
+    prob = TimeOptimalProblem(waypoints, limits=limits, robot=robot, v_start=v_start,
+                              v_end=v_end, a_start=a_start, a_end=a_end, slack=slack,
+                              subdivisions=subdivisions)
+    return prob.solve(**options)
+
