@@ -17,6 +17,7 @@ from .._closed_form import _as_via, minimize_jerk
 from .._spline import ClampedCubicSpline
 from .._validation import as_array, as_joint_values, as_positive, as_times
 from ..dynamics import inertia_diagonal, robot_joints
+from ..exceptions import InfeasibleError, SolverError
 from .check import Evaluation
 from .constraints import Precheck
 from .formulation import Formulation, Scaling, limits_and_dynamics, scale_positions
@@ -433,7 +434,7 @@ class JerkProblem(Formulation):
         ends = [("v_start", b["q_start"], b["v_start"], b["a_start"]),
                 ("v_end", b["q_end"], b["v_end"], b["a_end"])]
         timed = None
-        if self.time_weight is None:
+        if self.timing == FIXED:
             timed = [(self.times[0], "q_start", b["q_start"])]
             timed += sorted((tv, f"via[{k}]", q) for k, (tv, q) in
                             enumerate(zip(self._via_times, self._via_q, strict=True))) \
@@ -510,8 +511,147 @@ class JerkProblem(Formulation):
         if self.time_weight is not None and not spec.nlp:
             raise ValueError(f"`solver={solver!r}` solves QPs; a free duration needs "
                              "solver='ipopt'.")
-        self.precheck()
-        return solve_checked(self, spec, settings)
+        if self.timing != FIXED or not self._duration_matters():
+            self.precheck()
+            return solve_checked(self, spec, settings)
+        self.precheck_untimed()
+        try:
+            self.precheck()  # the checks that depend on the duration (average speeds)
+        except InfeasibleError as exc:
+            self._raise_if_too_short(spec, settings, exc)
+            raise
+        if any(k.needs_robot for k in self.kinds) and not self._closed_form_holds():
+            # proving torque limits infeasible takes Ipopt long (its restoration phase):
+            # the minimum duration answers first when the grid is too short
+            self._raise_if_too_short(spec, settings)
+        try:
+            return solve_checked(self, spec, settings)
+        except InfeasibleError as exc:
+            if exc.min_duration is None:
+                self._raise_if_too_short(spec, settings, exc)
+            raise
+
+    # ------------------------------------------------------------------ minimum duration
+    def _duration_matters(self):
+        return any(k.order in (1, 2, 3) or k.needs_robot for k in self.kinds)
+
+    def _closed_form_holds(self):
+        """Whether the unconstrained optimum already meets every limit (then the problem
+        is feasible)."""
+        s = self._closed_form(self._span())
+        if s is None:
+            return False
+        from .check import check
+
+        return not check(s, self.kinds, self.m, self._dynamics).violations()
+
+    def min_duration(self, **options):
+        """The shortest duration of this grid's shape (scaled uniformly, via times with
+        it) that meets the limits, by a minimum-time solve; ``**options`` as for
+        :meth:`solve`. Raises ``InfeasibleError`` when no duration meets them."""
+        settings, options = split_settings(self._settings, dict(options))
+        spec = SolverSpec("ipopt", options, settings.verbose)
+        self.precheck_untimed()
+        return MinDuration(self).solve(spec, settings)
+
+    def precheck_untimed(self):
+        """The prechecks that hold whatever the duration."""
+        ctx = self._precheck_context()
+        ctx.timed = None
+        if self._dynamics is not None:
+            ctx.dynamics = self._dynamics.at
+        for kind in self.kinds:
+            kind.precheck(ctx)
+
+    def _raise_if_too_short(self, spec, settings, cause=None):
+        """Raise ``InfeasibleError`` with ``min_duration`` when the grid is shorter than
+        the minimum duration (or without, when no duration will do); return when the
+        duration is long enough, or the minimum could not be certified (the minimum-time
+        solve stopped early: the caller goes on with the problem itself)."""
+        T = self._span()
+        try:
+            T_min = MinDuration(self).solve(spec, settings)
+        except InfeasibleError as exc:
+            raise InfeasibleError(
+                "the limits admit no trajectory through these boundary values and via "
+                "points, whatever the duration", status=exc.status, stats=exc.stats) \
+                from cause
+        except SolverError:
+            return
+        if T_min > T * (1.0 + 1e-9):
+            why = "" if cause is None or cause.status else f"{str(cause).rstrip('.')}: "
+            raise InfeasibleError(
+                f"{why}the limits need at least {T_min:.6g} s (the grid spans {T:.6g} s)",
+                status=None if cause is None else cause.status,
+                min_duration=T_min) from None
+
+
+class MinDuration(JerkProblem):
+    """The minimum-time version of a :class:`JerkProblem`: the same grid shape, boundary
+    values, via points and limits, the grid scaled uniformly, the duration minimised."""
+
+    def __init__(self, prob):
+        self.__dict__.update(prob.__dict__)
+        self.timing = SCALED
+        self.time_weight = None
+        self._base = None
+        self._tg_cache = None
+
+    def _structure(self):
+        return super()._structure() + ("min-duration",)
+
+    def _objective(self, tr):
+        return tr.param("kt") * tr.duration()
+
+    def _scaling(self, settings):
+        T0 = self._feasible_duration()
+        sc = self._scaling_for(T0)
+        return Scaling(sc.c, sc.r, T0, np.zeros(self.m), 1.0, 0.0, T0)
+
+    def _feasible_duration(self):
+        """A duration at which the unconstrained optimum meets every limit, torque
+        included (an upper bound of the minimum and a feasible first guess): the
+        kinematic stretch, then doubling and bisection on the true peaks."""
+        if self._tg_cache is not None:
+            return self._tg_cache
+        from .check import check
+
+        T = self._span() * self._stretch(self._span())
+
+        def holds(T):
+            s = self._closed_form(T)
+            return s is not None and not check(s, self.kinds, self.m, self._dynamics).violations()
+
+        if not holds(T):
+            lo = T
+            for _ in range(30):
+                T *= 1.5
+                if holds(T):
+                    break
+            else:
+                self._tg_cache = T
+                return T
+            lo = T / 1.5
+            for _ in range(12):
+                mid = 0.5 * (lo + T)
+                lo, T = (lo, mid) if holds(mid) else (mid, T)
+        self._tg_cache = T
+        return T
+
+    def _precheck_context(self):
+        ctx = super()._precheck_context()
+        ctx.timed = None
+        return ctx
+
+    def solve(self, spec, settings):
+        """The minimum duration (s)."""
+        if "mu_strategy" not in spec.options:
+            # as for time_optimal: a fixed decrease of the barrier from 0.1 first slows
+            # the motion down, then takes it back in many steps
+            spec = SolverSpec(spec.name, {**spec.options, "mu_strategy": "adaptive"},
+                              spec.verbose)
+        sol = solve_checked(self, spec, settings)
+        return sol.duration
 
 
 SolveSettings  # noqa: B018 (re-exported for the docs)
