@@ -1,0 +1,547 @@
+"""Property-based tests (issue 12): hypothesis draws grids (2..2000 nodes, step ratios to
+1e5, durations 1e-3..1e3 s, starts anywhere), boundary data (scalar and per-joint, 1..7
+joints, end accelerations free or fixed) and limits, and checks what must hold for
+every input: boundary conditions, C2 continuity, the variational lower bound,
+optimality against perturbations, the NLP equal to the closed form when no limit is
+active, invariance under time scaling, every limit met by whatever is returned, and
+bit-identical results (also across a pickle).
+
+Every check here is an independent oracle: PPoly evaluation, the coefficients' own
+extrema, dense sampling denser than the library's check, ``pinocchio.rnea``. The CI
+profile is small and derandomised; ``make fuzz`` runs the same properties for minutes
+(tests/strategies.py, docs/fuzzing.md).
+"""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+from hypothesis import assume, event, example, given, note
+from hypothesis import strategies as st
+
+import jerkocp as jk
+from jerkocp import InfeasibleError, JerkProblem, Limits, SolverError
+from strategies import (
+    NLP_MAX_DOF,
+    NLP_MAX_N,
+    TORQUE_MAX_N,
+    Boundary,
+    boundary_data,
+    budget,
+    factors,
+    grids,
+    log_uniform,
+)
+
+from conftest import assert_c2
+
+#: every solve in these properties is bounded in time (Ipopt's wall clock, seconds)
+WALL = 5.0
+#: the library's documented tolerance of every limit (docs/theory.md): 1e-6 relative
+LIMIT_RTOL = 1e-6
+#: boundary conditions, relative to the data's scale (Boundary.scale)
+BC_RTOL = 1e-8
+#: the oracle's sampling density per interval (the library's check uses 20)
+DENSITY = 64
+
+
+# ---------------------------------------------------------------------------- oracles
+def _coef(traj):
+    c = np.asarray(traj.c, dtype=float)
+    return c if c.ndim == 3 else c[..., None]
+
+
+def _horner(c, tau):
+    """Position, velocity, acceleration of each interval's cubic at local times ``tau``
+    (n-1, K); ``c`` (4, n-1, m). Returns three arrays (n-1, K, m)."""
+    c0, c1, c2, c3 = (x[:, None, :] for x in c)
+    tt = tau[:, :, None]
+    q = ((c0 * tt + c1) * tt + c2) * tt + c3
+    v = (3.0 * c0 * tt + 2.0 * c1) * tt + c2
+    a = 6.0 * c0 * tt + 2.0 * c1
+    return q, v, a
+
+
+def true_peaks(traj, density=DENSITY):
+    """Peaks of ``traj`` (m,) per joint, from the coefficients and a dense sampling:
+    ``velocity``, ``acceleration``, ``jerk`` (max of the magnitude), ``min_position``,
+    ``max_position``. Every candidate is a value the spline takes on its interval
+    (analytic extrema are clipped into the interval), so no peak is overstated."""
+    c = _coef(traj)
+    h = np.diff(traj.x)[:, None]
+    c0, c1, c2 = c[0], c[1], c[2]
+    # analytic candidates: interval ends, the acceleration's zero (velocity extremum),
+    # the velocity's zeros (position extrema)
+    with np.errstate(all="ignore"):
+        tv = np.divide(-c1, 3.0 * c0, out=np.zeros_like(c1), where=c0 != 0)
+        disc = np.sqrt(np.maximum(c1 * c1 - 3.0 * c0 * c2, 0.0))
+        r1 = np.divide(-c1 + disc, 3.0 * c0, out=np.zeros_like(c1), where=c0 != 0)
+        r2 = np.divide(-c1 - disc, 3.0 * c0, out=np.zeros_like(c1), where=c0 != 0)
+        lin = np.divide(-c2, 2.0 * c1, out=np.zeros_like(c1), where=c1 != 0)
+        r1 = np.where(c0 == 0, lin, r1)
+    cand = [np.zeros_like(c1), np.broadcast_to(h, c1.shape), tv, r1, r2]
+    cand = [np.clip(np.nan_to_num(x), 0.0, h) for x in cand]
+    tau_a = np.stack(cand, axis=1)  # (n-1, 5, m)
+    # dense samples, both ends of every interval
+    frac = np.linspace(0.0, 1.0, density + 1)
+    tau_d = h * frac  # (n-1, K)
+    m = c.shape[2]
+    peaks = {k: np.empty(m) for k in ("velocity", "acceleration", "min_position",
+                                      "max_position")}
+    for j in range(m):
+        cj = c[:, :, j:j + 1]
+        qa, va, aa = _horner(cj, tau_a[:, :, j])
+        qd, vd, ad = _horner(cj, tau_d)
+        q = np.concatenate([qa.ravel(), qd.ravel()])
+        peaks["velocity"][j] = max(np.abs(va).max(), np.abs(vd).max())
+        peaks["acceleration"][j] = max(np.abs(aa).max(), np.abs(ad).max())
+        peaks["min_position"][j] = q.min()
+        peaks["max_position"][j] = q.max()
+    peaks["jerk"] = np.abs(6.0 * c[0]).max(axis=0)
+    return peaks
+
+
+def hull_extremes(traj):
+    """The largest magnitudes of the velocity's and the position's Bernstein
+    coefficients on each interval (what the NLP bounds), per joint: generous limits
+    must lie beyond these for no NLP row to be active."""
+    c = _coef(traj)
+    h = np.diff(traj.x)[:, None]
+    q0, v0, a0 = c[3], c[2], 2.0 * c[1]
+    q1 = ((c[0] * h + c[1]) * h + c[2]) * h + c[3]
+    v1 = (3.0 * c[0] * h + 2.0 * c[1]) * h + c[2]
+    vel = np.stack([v0, v0 + h * a0 / 2.0, v1])
+    pos = np.stack([q0, q0 + h * v0 / 3.0, q1 - h * v1 / 3.0, q1])
+    return np.abs(vel).max(axis=(0, 1)), pos.min(axis=(0, 1)), pos.max(axis=(0, 1))
+
+
+def assert_shape(traj, bd, n):
+    if bd.scalar:
+        assert traj.c.shape == (4, n - 1), traj.c.shape
+    else:
+        assert traj.c.shape == (4, n - 1, bd.m), traj.c.shape
+
+
+def assert_boundary(traj, bd, rtol=BC_RTOL):
+    """Positions, velocities (and fixed accelerations) at both ends equal the data to
+    ``rtol`` of the data's scale ``Q`` (``Q / T``, ``Q / T^2``)."""
+    x = traj.x
+    T = float(x[-1] - x[0])
+    Q = bd.scale()
+    for nu, keys in enumerate((("q_start", "q_end"), ("v_start", "v_end"),
+                               ("a_start", "a_end"))):
+        for key, t in zip(keys, (x[0], x[-1]), strict=True):
+            want = bd.arrays[key]
+            if want is None:
+                continue
+            got = np.asarray(traj(t, nu), dtype=float).reshape(bd.m)
+            unit = Q / T**nu
+            err = np.abs(got - want) / unit
+            assert np.all(err <= rtol), (f"`{key}`: expected {want.tolist()}, got "
+                                         f"{got.tolist()} (error / scale {err.max():.3g})")
+
+
+def assert_limits(traj, lim, m, *, robot=None):
+    """Every limit of ``lim`` (resolved to ``m`` joints) holds on the oracle's peaks."""
+    pk = true_peaks(traj)
+    tol = 1.0 + LIMIT_RTOL
+    for kind, fld in (("velocity", "max_velocity"), ("acceleration", "max_acceleration"),
+                      ("jerk", "max_jerk")):
+        L = getattr(lim, fld)
+        if L is not None:
+            L = np.broadcast_to(L, (m,))
+            assert np.all(pk[kind] <= L * tol), (
+                f"{kind}: peak {pk[kind].tolist()} > limit {L.tolist()} "
+                f"(ratio {np.max(pk[kind] / L):.10g})")
+    lo = np.broadcast_to(-np.inf if lim.min_position is None else lim.min_position, (m,))
+    hi = np.broadcast_to(np.inf if lim.max_position is None else lim.max_position, (m,))
+    span = hi - lo
+    for bound, peak, sign in ((hi, pk["max_position"], 1.0), (lo, pk["min_position"], -1.0)):
+        fin = np.isfinite(bound)
+        scale = np.where(np.isfinite(span), span, np.maximum(np.abs(bound), 1.0))
+        over = sign * (peak - bound)
+        assert np.all(over[fin] <= LIMIT_RTOL * scale[fin]), (
+            f"position: peak {peak.tolist()} beyond {bound.tolist()}")
+    if lim.max_torque is not None:
+        L = np.broadcast_to(lim.max_torque, (m,))
+        peak = rnea_peaks(robot, traj)
+        assert np.all(peak <= L * tol), (
+            f"torque: peak {peak.tolist()} > limit {L.tolist()} "
+            f"(ratio {np.max(peak / L):.10g})")
+
+
+def rnea_peaks(model, traj):
+    """``max |tau_j|`` by ``pinocchio.rnea`` on a dense sampling, three times as dense
+    as the library's check (which uses max(20, 2000 / intervals) per interval)."""
+    import pinocchio as pin
+
+    x = traj.x
+    per = max(60, -(-6000 // (x.size - 1)))
+    h = np.diff(x)
+    ts = np.r_[(x[:-1, None] + h[:, None] * (np.arange(per) / per)).ravel(), x[-1]]
+    q, v, a = (np.asarray(traj(ts, nu)).reshape(ts.size, -1) for nu in range(3))
+    qp = jk.dynamics.pinocchio_configuration(model, q)
+    data = model.createData()
+    tau = np.array([pin.rnea(model, data, qp[k], v[k], a[k]) for k in range(ts.size)])
+    return np.abs(tau).max(axis=0)
+
+
+def solve(prob, **kw):
+    """``prob.solve`` bounded in time; ``(solution, None)`` or ``(None, error)`` for the
+    typed failures a limited problem may end in."""
+    try:
+        sol = prob.solve(max_wall_time=WALL, **kw)
+    except (InfeasibleError, SolverError) as exc:
+        event(f"raised {type(exc).__name__} ({exc.status})")
+        return None, exc
+    event("returned a solution")
+    return sol, None
+
+
+def limits_from(traj, bd, fac, *, position=None):
+    """Limits of ``fac`` (kind -> per-joint factors or None) times the closed-form
+    trajectory's peak (floored at a small fraction of the data's scale, so a joint that
+    does not move still gets a positive limit)."""
+    pk = true_peaks(traj)
+    T = traj.x[-1] - traj.x[0]
+    Q = bd.scale()
+    kw = {}
+    for kind, f in fac.items():
+        if f is None:
+            continue
+        base = np.maximum(pk[kind], 1e-3 * Q / T ** ORDER[kind])
+        kw["max_" + kind] = np.asarray(f, dtype=float)[:bd.m] * base
+    if position is not None:
+        kw.update(position)
+    return Limits(**kw)
+
+
+ORDER = {"velocity": 1, "acceleration": 2, "jerk": 3}
+
+
+@st.composite
+def problems(draw, grid=None, **boundary):
+    """``(t, Boundary)``: a grid from :func:`grids` (keyword arguments ``grid``) and
+    boundary data for it (``boundary``), with enough nodes for the fixed accelerations
+    (one interval more per fixed end acceleration)."""
+    t = draw(grids(**(grid or {})))
+    bd = draw(boundary_data(t[-1] - t[0], **boundary))
+    assume(t.size >= 2 + bd.n_fixed)
+    return t, bd
+
+
+def explicit(t, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None):
+    """An explicit ``(t, Boundary)`` for ``@example`` (found by the fuzz campaign)."""
+    kw = dict(q_start=q_start, q_end=q_end, v_start=v_start, v_end=v_end,
+              a_start=a_start, a_end=a_end)
+    t = np.asarray(t, dtype=float)
+    sizes = {np.size(v) for v in kw.values() if v is not None and np.ndim(v)}
+    m = sizes.pop() if sizes else 1
+    return t, Boundary(kw, m, not any(np.ndim(v) for v in kw.values() if v is not None),
+                       t[-1] - t[0])
+
+
+# ------------------------------------------------------------------ the closed form
+@budget(ci=60)
+@given(case=problems())
+# bug: a well-posed problem (2 jerks, 2 conditions) refused as over-determined
+@example(case=explicit([0.0, 0.999, 1.0], 0.0, 0.0, v_end=1.0, a_start=0.0))
+def test_minimize_jerk_boundary_conditions_and_c2(case):
+    """minimize_jerk meets its end positions, velocities and fixed accelerations to 1e-8
+    of the data's scale, on every grid, and is C2 at every interior node."""
+    t, bd = case
+    s = jk.minimize_jerk(t, **bd.kwargs)
+    assert_shape(s, bd, t.size)
+    assert np.all(np.isfinite(s.c))
+    assert_boundary(s, bd)
+    assert_c2(s)
+
+
+@budget(ci=40)
+@given(data=st.data(), t=grids(), fixed=st.booleans())
+# bug: refused as over-determined (3 jerks, 3 conditions; the unique spline has J 1.8e10)
+@example(data=None, t=np.array([0.0, 0.998, 0.999, 1.0]), fixed=True)
+def test_rest_to_rest_jerk_is_above_the_variational_bound(data, t, fixed):
+    """At rest at both ends no C2 spline beats the variational optimum: J >= 120 dq^2/T^5
+    with free end accelerations; with a_start = a_end = 0 the spline is in the class of
+    the minimum-jerk quintic, so even J >= 720 dq^2/T^5 holds."""
+    T = t[-1] - t[0]
+    if data is None:
+        bd = explicit(t, 0.0, 1.0, a_start=0.0, a_end=0.0)[1]
+    else:
+        bd = data.draw(boundary_data(T, rest=True, zero_accelerations=True,
+                                     accelerations="fixed" if fixed else "free"))
+    assume(t.size >= 2 + bd.n_fixed)
+    s = jk.minimize_jerk(t, **bd.kwargs)
+    dq = bd.arrays["q_end"] - bd.arrays["q_start"]
+    J = np.atleast_1d(s.jerk_cost)
+    # the exact J has a relative margin of at least ~h^2/4.8 over the bound; rounding
+    # of J and of dq (a difference of two positions) stays far below 1e-9
+    bound = 120.0 * dq**2 / T**5
+    assert np.all(J >= bound * (1 - 1e-9)), (J / bound).tolist()
+    if fixed:
+        bound = 720.0 * dq**2 / T**5
+        assert np.all(J >= bound * (1 - 1e-9)), (J / bound).tolist()
+
+
+@budget(ci=40)
+@given(case=problems(grid=dict(min_n=3), accelerations="free"),
+       eps=log_uniform(1e-6, 1.0), seed=st.integers(0, 2**32 - 1), single=st.booleans())
+def test_optimum_beats_perturbed_interior_nodes(case, eps, seed, single):
+    """The clamped spline through the optimum's nodes moved by ``eps`` of the data's
+    scale (one node, or all interior nodes at random) has a J no lower than the
+    optimum's (free end accelerations: the clamped spline's own)."""
+    t, bd = case
+    s = jk.minimize_jerk(t, **bd.kwargs)
+    J = np.atleast_1d(s.jerk_cost)
+    rng = np.random.default_rng(seed)
+    q = np.asarray(s.positions, dtype=float).reshape(t.size, bd.m).copy()
+    delta = np.zeros_like(q)
+    if single:
+        delta[rng.integers(1, t.size - 1)] = rng.choice([-1.0, 1.0], bd.m)
+    else:
+        delta[1:-1] = rng.normal(size=(t.size - 2, bd.m))
+    qp = q + eps * bd.scale() * delta
+    a = bd.arrays
+    pert = jk.ClampedCubicSpline(t, qp, a["v_start"], a["v_end"])
+    Jp = np.atleast_1d(pert.jerk_cost)
+    note(f"J = {J.tolist()}, perturbed {Jp.tolist()}")
+    # J is only as exact as its floating-point evaluation: 1e-9 relative
+    assert np.all(Jp >= J * (1 - 1e-9)), (Jp / J).tolist()
+
+
+@budget(ci=40)
+@given(case=problems(), c=log_uniform(1e-3, 1e3))
+def test_minimize_jerk_jT5_is_invariant_under_time_scaling(case, c):
+    """Scaling the time axis by c (velocities / c, accelerations / c^2) scales J by
+    c^-5: J T^5 is invariant (1e-6 relative)."""
+    t, bd = case
+    T = t[-1] - t[0]
+    tc = c * t
+    assume(bool(np.all(np.diff(tc) > 0)))
+    bc = bd.scaled_time(c)
+    J1 = np.atleast_1d(jk.minimize_jerk(t, **bd.kwargs).jerk_cost) * T**5
+    J2 = np.atleast_1d(jk.minimize_jerk(tc, **bc.kwargs).jerk_cost) * (tc[-1] - tc[0]) ** 5
+    floor = 1e-20 * float(np.sum(bd.scale() ** 2))
+    np.testing.assert_allclose(J2, J1, rtol=1e-6, atol=floor)
+
+
+# ------------------------------------------------------------------------ the NLP
+NLP_GRID = dict(min_n=3, max_n=NLP_MAX_N)
+
+
+def seven(lo, hi):
+    """Limit factors for up to seven joints (the first ``m`` are used), or ``None``."""
+    return factors(lo, hi, 7)
+
+
+@budget(ci=8)
+@given(case=problems(grid=NLP_GRID, max_dof=NLP_MAX_DOF),
+       generous=st.one_of(st.none(), st.fixed_dictionaries(
+           {"velocity": seven(1.5, 100.0), "acceleration": seven(1.5, 100.0),
+            "jerk": seven(1.5, 100.0),
+            "position": st.one_of(st.none(), log_uniform(0.5, 100.0))})))
+# bug: no limits at all, yet SolverError "violates equalities": the fixed a_start is lost
+# when the trajectory is rebuilt from the node positions next to a short first step
+@example(case=explicit([0.0, 3e-5, 1.0], 0.0, 1.0, a_start=0.0), generous=None)
+# bug: the same, within the library's own 1e-7 but not the 1e-8 asked: a_start = -1.8e-8
+@example(case=explicit([0.0, 5e-5, 1.0], 0.0, 1.0, a_start=0.0), generous=None)
+def test_nlp_equals_closed_form_when_no_limit_is_active(case, generous):
+    """JerkProblem with no limits, or with limits beyond everything the NLP bounds at
+    the closed-form optimum (the velocity's and position's Bernstein coefficients),
+    returns the closed form: J to 1e-7, the boundary conditions and C2 continuity."""
+    t, bd = case
+    ref = jk.minimize_jerk(t, **bd.kwargs)
+    lim = None
+    if generous is not None:
+        m = bd.m
+        vh, plo, phi = hull_extremes(ref)
+        pk = true_peaks(ref)
+        kw = {}
+        if generous["velocity"] is not None:
+            kw["max_velocity"] = np.asarray(generous["velocity"][:m]) * np.maximum(vh, 1e-300)
+        for kind in ("acceleration", "jerk"):
+            if generous[kind] is not None:
+                kw["max_" + kind] = (np.asarray(generous[kind][:m])
+                                     * np.maximum(pk[kind], 1e-300))
+        if generous["position"] is not None:
+            room = generous["position"] * np.maximum(phi - plo, 1e-3 * bd.scale())
+            kw.update(min_position=plo - room, max_position=phi + room)
+        lim = Limits(**kw)
+    note(f"limits: {lim!r}")
+    sol, err = solve(JerkProblem(t, limits=lim, **bd.kwargs))
+    assert err is None, f"a problem with no active limit failed: {err!r}"
+    assert_shape(sol.trajectory, bd, t.size)
+    assert_boundary(sol.trajectory, bd)
+    assert_c2(sol.trajectory)
+    J, Jr = np.atleast_1d(sol.jerk_cost), np.atleast_1d(ref.jerk_cost)
+    total = float(Jr.sum())
+    note(f"J nlp {J.tolist()} closed form {Jr.tolist()}")
+    assert abs(J.sum() - total) <= 1e-7 * total + 1e-300
+    assert np.all(np.abs(J - Jr) <= 1e-7 * total + 1e-300)
+
+
+@st.composite
+def limited_problems(draw, max_n=NLP_MAX_N, lo=0.3, hi=3.0):
+    """``(t, boundary, limits)``: kinematic limits at ``lo..hi`` times the closed-form
+    optimum's peaks (each kind set or not, per joint or scalar, inf on some joints),
+    position limits around the ends, inside or outside the optimum's overshoot."""
+    t, bd = draw(problems(grid=dict(min_n=3, max_n=max_n), max_dof=NLP_MAX_DOF))
+    ref = jk.minimize_jerk(t, **bd.kwargs)
+    fac = {k: draw(factors(lo, hi, bd.m), label=k) for k in ORDER}
+    position = None
+    if draw(st.booleans()):
+        pk = true_peaks(ref)
+        a = bd.arrays
+        ends_lo = np.minimum(a["q_start"], a["q_end"])
+        ends_hi = np.maximum(a["q_start"], a["q_end"])
+        floor = 1e-3 * bd.scale()
+        f_lo, f_hi = (np.asarray(draw(factors(lo, hi, bd.m, none_ok=False, inf_ok=False),
+                                      label=k)) for k in ("room below", "room above"))
+        position = dict(
+            min_position=ends_lo - f_lo * np.maximum(ends_lo - pk["min_position"], floor),
+            max_position=ends_hi + f_hi * np.maximum(pk["max_position"] - ends_hi, floor))
+    return t, bd, limits_from(ref, bd, fac, position=position)
+
+
+@budget(ci=12)
+@given(case=limited_problems())
+def test_returned_solution_meets_every_limit(case):
+    """Whatever JerkProblem returns meets every limit on the oracle's dense sampling and
+    analytic extrema, its boundary conditions (1e-8) and C2 continuity; raising
+    InfeasibleError or SolverError instead is allowed."""
+    t, bd, lim = case
+    note(f"limits: {lim!r}")
+    sol, err = solve(JerkProblem(t, limits=lim, **bd.kwargs))
+    if sol is None:
+        return
+    assert_shape(sol.trajectory, bd, t.size)
+    assert_boundary(sol.trajectory, bd)
+    assert_c2(sol.trajectory)
+    assert_limits(sol.trajectory, lim.resolve(bd.m), bd.m)
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return jk.robots.load("ur5")
+
+
+_UR5_HOME = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+
+
+@budget(ci=3)
+@given(t=grids(min_n=3, max_n=TORQUE_MAX_N, max_ratio=20.0, min_duration=0.3,
+               max_duration=10.0),
+       start=st.lists(st.floats(-1.5, 1.5), min_size=6, max_size=6),
+       move=st.lists(st.floats(-2.0, 2.0), min_size=6, max_size=6),
+       rest=st.booleans(), fac=factors(0.4, 2.0, 6, none_ok=False),
+       urdf=st.booleans())
+def test_returned_torque_limited_solution_meets_every_limit(ur5, t, start, move, rest,
+                                                            fac, urdf):
+    """On the UR5, torque limits at 0.4..2 times the closed form's peak torques (with or
+    without the URDF's velocity and position limits): a returned plan meets every
+    limit by pinocchio.rnea on a sampling three times as dense as the library's check,
+    and its boundary conditions."""
+    q0 = _UR5_HOME + np.asarray(start)
+    q1 = q0 + np.asarray(move)
+    acc = 0.0 if rest and t.size >= 4 else None
+    t, bd = explicit(t, q0.tolist(), q1.tolist(), a_start=acc, a_end=acc)
+    ref = jk.minimize_jerk(t, **bd.kwargs)
+    tight = np.asarray(fac) * np.maximum(rnea_peaks(ur5, ref), 1e-3)
+    lim = Limits.from_model(ur5, max_torque=tight) if urdf else Limits(max_torque=tight)
+    note(f"limits: {lim!r}")
+    sol, err = solve(JerkProblem(t, robot=ur5, limits=lim, **bd.kwargs))
+    if sol is None:
+        return
+    assert_boundary(sol.trajectory, bd)
+    assert_c2(sol.trajectory)
+    assert_limits(sol.trajectory, lim.resolve(6), 6, robot=ur5)
+
+
+@st.composite
+def active_limit_problems(draw):
+    """A problem whose closed-form optimum breaks one kinematic limit (0.5..0.95 of its
+    peak on every joint), and a time scale ``c``."""
+    t, bd = draw(problems(grid=NLP_GRID, max_dof=NLP_MAX_DOF))
+    kind = draw(st.sampled_from(sorted(ORDER)))
+    f = draw(factors(0.5, 0.95, bd.m, none_ok=False, inf_ok=False), label=kind)
+    lim = limits_from(jk.minimize_jerk(t, **bd.kwargs), bd, {kind: f})
+    return t, bd, lim, draw(log_uniform(1e-3, 1e3), label="c")
+
+
+def _scaled_limits(lim, c):
+    kw = {}
+    for fld, p in (("max_velocity", 1), ("max_acceleration", 2), ("max_jerk", 3)):
+        v = getattr(lim, fld)
+        if v is not None:
+            kw[fld] = np.asarray(v) / c**p
+    kw["min_position"], kw["max_position"] = lim.min_position, lim.max_position
+    return Limits(**kw)
+
+
+_TIMEOUTS = {"Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded"}
+
+
+@budget(ci=6)
+@given(case=active_limit_problems())
+def test_nlp_jT5_is_invariant_under_time_scaling(case):
+    """The same limited problem with the times scaled by c (velocities and the velocity
+    limit / c, accelerations / c^2, jerk limit / c^3): J T^5 equal to 1e-6, and both
+    solve or both fail."""
+    t, bd, lim, c = case
+    tc = c * t
+    assume(bool(np.all(np.diff(tc) > 0)))
+    limc = _scaled_limits(lim, c)
+    note(f"limits {lim!r}; scaled {limc!r}")
+    s1, e1 = solve(JerkProblem(t, limits=lim, **bd.kwargs))
+    s2, e2 = solve(JerkProblem(tc, limits=limc, **bd.scaled_time(c).kwargs))
+    if any(e is not None and e.status in _TIMEOUTS for e in (e1, e2)):
+        event("a solve ran out of time")
+        return
+    assert (s1 is None) == (s2 is None), f"one solve failed: {e1!r} vs {e2!r}"
+    if s1 is None:
+        return
+    J1 = np.atleast_1d(s1.jerk_cost) * (t[-1] - t[0]) ** 5
+    J2 = np.atleast_1d(s2.jerk_cost) * (tc[-1] - tc[0]) ** 5
+    note(f"J T^5: {J1.tolist()} vs {J2.tolist()}; ratios {s1.check.ratios}")
+    total = float(J1.sum())
+    assert abs(J2.sum() - total) <= 1e-6 * total, (J2.sum() / total - 1)
+    assert np.all(np.abs(J2 - J1) <= 1e-6 * total)
+
+
+# ------------------------------------------------------------------------ determinism
+@budget(ci=4)
+@given(case=limited_problems(max_n=min(NLP_MAX_N, 60), lo=0.5, hi=3.0))
+def test_same_input_same_bits_also_across_pickle(case):
+    """The same problem solved twice, built anew, and unpickled and solved after the
+    cache of built solvers was emptied: bit-identical coefficients (or the same error);
+    minimize_jerk bit-identical twice."""
+    from jerkocp.ocp.solvers import BUILT
+
+    t, bd, lim = case
+    a = jk.minimize_jerk(t, **bd.kwargs)
+    b = jk.minimize_jerk(t.copy(), **bd.kwargs)
+    assert np.array_equal(a.c, b.c)
+    prob = JerkProblem(t, limits=lim, **bd.kwargs)
+    blob = pickle.dumps(prob)
+    s1, e1 = solve(prob)
+    s2, e2 = solve(prob)
+    s3, e3 = solve(JerkProblem(t.copy(), limits=lim, **bd.kwargs))
+    BUILT.clear()
+    s4, e4 = solve(pickle.loads(blob))
+    s5, e5 = solve(pickle.loads(pickle.dumps(prob)))
+    runs = [(s1, e1), (s2, e2), (s3, e3), (s4, e4), (s5, e5)]
+    if any(e is not None and e.status in _TIMEOUTS for _, e in runs):
+        event("a solve ran out of time")
+        return
+    if s1 is None:
+        for _, e in runs:
+            assert type(e) is type(e1) and e.status == e1.status, (e1, e)
+        return
+    for k, (s, e) in enumerate(runs[1:], start=2):
+        assert e is None, f"run {k} raised {e!r} where run 1 returned"
+        assert np.array_equal(s.trajectory.c, s1.trajectory.c), (
+            f"run {k} differs by {np.max(np.abs(s.trajectory.c - s1.trajectory.c)):.3g}")
+        assert np.array_equal(s.trajectory.x, s1.trajectory.x)
