@@ -31,3 +31,32 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info demo-output .pytest_cache .ruff_cache
+
+# `make fuzz`: the properties of tests/test_properties.py under the `fuzz` hypothesis
+# profile (tests/strategies.py), in rounds with fresh seeds until FUZZ_SECONDS have
+# passed (the last round is stopped at the deadline); each round's log and failures go
+# to FUZZ_DIR, a summary of everything found is printed at the end (docs/fuzzing.md).
+FUZZ_SECONDS ?= 600
+FUZZ_DIR     ?= $(or $(TMPDIR),/tmp)/jerkocp-fuzz
+.PHONY: fuzz
+fuzz: $(STAMP)
+	@mkdir -p $(FUZZ_DIR); rm -f $(FUZZ_DIR)/round-*.log; \
+	start=$$(date +%s); end=$$((start + $(FUZZ_SECONDS))); round=0; \
+	while [ $$(date +%s) -lt $$((end - 20)) ]; do \
+	  round=$$((round + 1)); seed=$$(od -An -N4 -tu4 /dev/urandom | tr -d ' '); \
+	  log=$(FUZZ_DIR)/round-$$round.log; left=$$((end - $$(date +%s))); \
+	  echo "== fuzz round $$round (seed $$seed, at most $$left s) -> $$log"; \
+	  HYPOTHESIS_PROFILE=fuzz PYTHONPATH=src$${PYTHONPATH:+:$$PYTHONPATH} \
+	    timeout -s INT -k 60 $$left $(BIN)/python -m pytest tests/test_properties.py -q \
+	    -p no:cacheprovider --hypothesis-seed=$$seed --hypothesis-show-statistics \
+	    >$$log 2>&1; \
+	  grep -E '^(FAILED|ERROR) |^[0-9]+ (passed|failed)|[0-9]+ (passed|failed).* in |Interrupted' $$log \
+	    | sed 's/^/   /'; \
+	done; \
+	echo "== fuzz: $$round rounds in $$(( $$(date +%s) - start )) s; logs in $(FUZZ_DIR)"; \
+	if grep -qh '^FAILED ' $(FUZZ_DIR)/round-*.log; then \
+	  echo "== properties that failed (rounds in which they failed; the failing example,"; \
+	  echo "   shrunk, and a @reproduce_failure blob are in the round's log):"; \
+	  grep -h '^FAILED ' $(FUZZ_DIR)/round-*.log | sed 's/ - .*//' | sort | uniq -c; \
+	  grep -h '^FAILED ' $(FUZZ_DIR)/round-*.log | sort -u | cut -c1-200; \
+	else echo "== no property failed"; fi

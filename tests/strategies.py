@@ -18,7 +18,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from hypothesis import HealthCheck, assume, settings
+from hypothesis import HealthCheck, Phase, assume, settings
 from hypothesis import strategies as st
 
 __all__ = ["PROFILE", "FUZZ", "budget", "log_uniform", "start_times", "grids", "joint_counts",
@@ -28,15 +28,18 @@ _SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter
 
 settings.register_profile("ci", max_examples=10, deadline=None, derandomize=True,
                           database=None, print_blob=True, suppress_health_check=_SLOW_OK)
+# the fuzz rounds skip the explicit examples (the bugs already found and reported) so
+# that every property keeps generating new cases
 settings.register_profile("fuzz", max_examples=1000, deadline=None, derandomize=False,
-                          print_blob=True, suppress_health_check=_SLOW_OK)
+                          print_blob=True, suppress_health_check=_SLOW_OK,
+                          phases=[p for p in Phase if p is not Phase.explicit])
 
 PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
 if PROFILE not in ("ci", "fuzz"):
     raise ValueError(f"HYPOTHESIS_PROFILE must be 'ci' or 'fuzz', got {PROFILE!r}.")
 FUZZ = PROFILE == "fuzz"
 #: how many examples of each property one fuzz round runs, per CI example
-FUZZ_FACTOR = int(os.environ.get("JERKOCP_FUZZ_FACTOR", "15"))
+FUZZ_FACTOR = int(os.environ.get("JERKOCP_FUZZ_FACTOR", "4"))
 
 #: NLP sizes: the build time grows with n * n_dof, so the CI profile keeps them small
 NLP_MAX_N = 400 if FUZZ else 40

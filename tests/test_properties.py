@@ -38,7 +38,7 @@ from strategies import (
 from conftest import assert_c2
 
 #: every solve in these properties is bounded in time (Ipopt's wall clock, seconds)
-WALL = 5.0
+WALL = 3.0
 #: the library's documented tolerance of every limit (docs/theory.md): 1e-6 relative
 LIMIT_RTOL = 1e-6
 #: boundary conditions, relative to the data's scale (Boundary.scale)
@@ -244,7 +244,7 @@ def explicit(t, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None
 
 
 # ------------------------------------------------------------------ the closed form
-@budget(ci=60)
+@budget(ci=150)
 @given(case=problems())
 # bug: a well-posed problem (2 jerks, 2 conditions) refused as over-determined
 @example(case=explicit([0.0, 0.999, 1.0], 0.0, 0.0, v_end=1.0, a_start=0.0))
@@ -259,7 +259,7 @@ def test_minimize_jerk_boundary_conditions_and_c2(case):
     assert_c2(s)
 
 
-@budget(ci=40)
+@budget(ci=100)
 @given(data=st.data(), t=grids(), fixed=st.booleans())
 # bug: refused as over-determined (3 jerks, 3 conditions; the unique spline has J 1.8e10)
 @example(data=None, t=np.array([0.0, 0.998, 0.999, 1.0]), fixed=True)
@@ -286,7 +286,7 @@ def test_rest_to_rest_jerk_is_above_the_variational_bound(data, t, fixed):
         assert np.all(J >= bound * (1 - 1e-9)), (J / bound).tolist()
 
 
-@budget(ci=40)
+@budget(ci=100)
 @given(case=problems(grid=dict(min_n=3), accelerations="free"),
        eps=log_uniform(1e-6, 1.0), seed=st.integers(0, 2**32 - 1), single=st.booleans())
 def test_optimum_beats_perturbed_interior_nodes(case, eps, seed, single):
@@ -312,7 +312,7 @@ def test_optimum_beats_perturbed_interior_nodes(case, eps, seed, single):
     assert np.all(Jp >= J * (1 - 1e-9)), (Jp / J).tolist()
 
 
-@budget(ci=40)
+@budget(ci=100)
 @given(case=problems(), c=log_uniform(1e-3, 1e3))
 def test_minimize_jerk_jT5_is_invariant_under_time_scaling(case, c):
     """Scaling the time axis by c (velocities / c, accelerations / c^2) scales J by
@@ -337,7 +337,7 @@ def seven(lo, hi):
     return factors(lo, hi, 7)
 
 
-@budget(ci=8)
+@budget(ci=20)
 @given(case=problems(grid=NLP_GRID, max_dof=NLP_MAX_DOF),
        generous=st.one_of(st.none(), st.fixed_dictionaries(
            {"velocity": seven(1.5, 100.0), "acceleration": seven(1.5, 100.0),
@@ -406,7 +406,7 @@ def limited_problems(draw, max_n=NLP_MAX_N, lo=0.3, hi=3.0):
     return t, bd, limits_from(ref, bd, fac, position=position)
 
 
-@budget(ci=12)
+@budget(ci=60)
 @given(case=limited_problems())
 def test_returned_solution_meets_every_limit(case):
     """Whatever JerkProblem returns meets every limit on the oracle's dense sampling and
@@ -431,7 +431,7 @@ def ur5():
 _UR5_HOME = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
 
 
-@budget(ci=3)
+@budget(ci=8)
 @given(t=grids(min_n=3, max_n=TORQUE_MAX_N, max_ratio=20.0, min_duration=0.3,
                max_duration=10.0),
        start=st.lists(st.floats(-1.5, 1.5), min_size=6, max_size=6),
@@ -484,7 +484,7 @@ def _scaled_limits(lim, c):
 _TIMEOUTS = {"Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded"}
 
 
-@budget(ci=6)
+@budget(ci=30)
 @given(case=active_limit_problems())
 def test_nlp_jT5_is_invariant_under_time_scaling(case):
     """The same limited problem with the times scaled by c (velocities and the velocity
@@ -512,7 +512,7 @@ def test_nlp_jT5_is_invariant_under_time_scaling(case):
 
 
 # ------------------------------------------------------------------------ determinism
-@budget(ci=4)
+@budget(ci=12)
 @given(case=limited_problems(max_n=min(NLP_MAX_N, 60), lo=0.5, hi=3.0))
 def test_same_input_same_bits_also_across_pickle(case):
     """The same problem solved twice, built anew, and unpickled and solved after the
