@@ -47,7 +47,7 @@ fuzz: $(STAMP)
 	  log=$(FUZZ_DIR)/round-$$round.log; left=$$((end - $$(date +%s))); \
 	  echo "== fuzz round $$round (seed $$seed, at most $$left s) -> $$log"; \
 	  HYPOTHESIS_PROFILE=fuzz PYTHONPATH=src$${PYTHONPATH:+:$$PYTHONPATH} \
-	    timeout -s INT -k 60 $$left $(BIN)/python -m pytest tests/test_properties.py -q \
+	    COLUMNS=200 timeout -s INT -k 60 $$left $(BIN)/python -m pytest tests/test_properties.py -q \
 	    -p no:cacheprovider --hypothesis-seed=$$seed --hypothesis-show-statistics \
 	    >$$log 2>&1; \
 	  grep -E '^(FAILED|ERROR) |^[0-9]+ (passed|failed)|[0-9]+ (passed|failed).* in |Interrupted' $$log \
@@ -58,5 +58,7 @@ fuzz: $(STAMP)
 	  echo "== properties that failed (rounds in which they failed; the failing example,"; \
 	  echo "   shrunk, and a @reproduce_failure blob are in the round's log):"; \
 	  grep -h '^FAILED ' $(FUZZ_DIR)/round-*.log | sed 's/ - .*//' | sort | uniq -c; \
-	  grep -h '^FAILED ' $(FUZZ_DIR)/round-*.log | sort -u | cut -c1-200; \
+	  echo "== distinct errors (count over all rounds, shrinking included):"; \
+	  sed -nE 's/^(    \| |E +)(([A-Za-z]+Error|[A-Za-z]+Warning|Exception)(: .*)?)$$/\2/p' $(FUZZ_DIR)/round-*.log \
+	    | cut -c1-150 | sort | uniq -c | sort -rn | head -40; \
 	else echo "== no property failed"; fi

@@ -26,8 +26,11 @@ __all__ = ["PROFILE", "FUZZ", "budget", "log_uniform", "start_times", "grids", "
 
 _SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
 
+# the CI run does not shrink (a failure is reproducible anyway: derandomised), so a new
+# failure costs no more time than a pass
 settings.register_profile("ci", max_examples=10, deadline=None, derandomize=True,
-                          database=None, print_blob=True, suppress_health_check=_SLOW_OK)
+                          database=None, print_blob=True, suppress_health_check=_SLOW_OK,
+                          phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target])
 # the fuzz rounds skip the explicit examples (the bugs already found and reported) so
 # that every property keeps generating new cases
 settings.register_profile("fuzz", max_examples=1000, deadline=None, derandomize=False,

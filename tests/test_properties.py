@@ -15,6 +15,7 @@ profile is small and derandomised; ``make fuzz`` runs the same properties for mi
 from __future__ import annotations
 
 import pickle
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -221,6 +222,20 @@ def limits_from(traj, bd, fac, *, position=None):
 ORDER = {"velocity": 1, "acceleration": 2, "jerk": 3}
 
 
+def j_floor(bd):
+    """Where a jerk integral counts as zero: 1e-12 of the natural unit ``sum Q^2 / T^5``
+    (a motion the data allows without jerk, such as a straight line, has J = 0 and its
+    computed J is rounding; relative to 0, any rounding would fail), and never below
+    :func:`j_tiny` (data so small that its squares underflow)."""
+    return 1e-12 * float(np.sum(bd.scale() ** 2)) / bd.duration**5 + j_tiny(bd.duration)
+
+
+def j_tiny(T):
+    """A jerk integral at the floating-point underflow (positions of ~1e-140): below it
+    J has no relative precision."""
+    return 1e-280 / T**5
+
+
 @st.composite
 def problems(draw, grid=None, **boundary):
     """``(t, Boundary)``: a grid from :func:`grids` (keyword arguments ``grid``) and
@@ -248,6 +263,8 @@ def explicit(t, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None
 @given(case=problems())
 # bug: a well-posed problem (2 jerks, 2 conditions) refused as over-determined
 @example(case=explicit([0.0, 0.999, 1.0], 0.0, 0.0, v_end=1.0, a_start=0.0))
+# bug: the fixed a_end = 0 missed by 5.1e-7 (two short steps; see the exact-optimum test)
+@example(case=explicit([0.0, 2e-5, 1e-3, 1.0], 0.0, 1.0, a_end=0.0))
 def test_minimize_jerk_boundary_conditions_and_c2(case):
     """minimize_jerk meets its end positions, velocities and fixed accelerations to 1e-8
     of the data's scale, on every grid, and is C2 at every interior node."""
@@ -279,11 +296,10 @@ def test_rest_to_rest_jerk_is_above_the_variational_bound(data, t, fixed):
     J = np.atleast_1d(s.jerk_cost)
     # the exact J has a relative margin of at least ~h^2/4.8 over the bound; rounding
     # of J and of dq (a difference of two positions) stays far below 1e-9
-    bound = 120.0 * dq**2 / T**5
-    assert np.all(J >= bound * (1 - 1e-9)), (J / bound).tolist()
-    if fixed:
-        bound = 720.0 * dq**2 / T**5
-        assert np.all(J >= bound * (1 - 1e-9)), (J / bound).tolist()
+    for c in (120.0, 720.0) if fixed else (120.0,):
+        bound = c * dq**2 / T**5
+        note(f"J / ({c:g} dq^2 / T^5) = {(J / np.maximum(bound, 1e-300)).tolist()}")
+        assert np.all(J >= bound * (1 - 1e-9) - j_tiny(T))
 
 
 @budget(ci=100)
@@ -309,23 +325,129 @@ def test_optimum_beats_perturbed_interior_nodes(case, eps, seed, single):
     Jp = np.atleast_1d(pert.jerk_cost)
     note(f"J = {J.tolist()}, perturbed {Jp.tolist()}")
     # J is only as exact as its floating-point evaluation: 1e-9 relative
-    assert np.all(Jp >= J * (1 - 1e-9)), (Jp / J).tolist()
+    assert np.all(Jp >= J * (1 - 1e-9) - j_tiny(t[-1] - t[0]))
+
+
+def _gauss(A, b):
+    """Solve ``A x = b`` exactly (Fractions; Gaussian elimination with row pivoting)."""
+    n = len(A)
+    M = [list(row) + [b[i]] for i, row in enumerate(A)]
+    for c in range(n):
+        p = next(r for r in range(c, n) if M[r][c] != 0)
+        M[c], M[p] = M[p], M[c]
+        for r in range(n):
+            if r != c and M[r][c] != 0:
+                f = M[r][c] / M[c][c]
+                M[r] = [x - f * y for x, y in zip(M[r], M[c], strict=True)]
+    return [M[i][n] / M[i][i] for i in range(n)]
+
+
+def exact_optimum(t, q0, q1, v0, v1, a0=None, a1=None):
+    """The optimum's J in exact rational arithmetic on the floats' exact values, by the
+    paper's own route: node accelerations ``alpha = K^-1 B(q)`` (eqs. 7-10), ``J = sum
+    (alpha_{i+1} - alpha_i)^2 / h_i`` (eq. 12) minimised over the interior positions
+    (eqs. 25-31), fixed end accelerations as equality constraints of a KKT system."""
+    t = [Fraction(float(x)) for x in t]
+    q0, q1, v0, v1 = (Fraction(float(x)) for x in (q0, q1, v0, v1))
+    n, k = len(t), len(t) - 2
+    h = [t[i + 1] - t[i] for i in range(n - 1)]
+
+    def alphas(inner):
+        q = [q0, *inner, q1]
+        K = [[Fraction(0)] * n for _ in range(n)]
+        B = [Fraction(0)] * n
+        K[0][0], K[0][1] = h[0] / 3, h[0] / 6
+        B[0] = (q[1] - q[0]) / h[0] - v0
+        for i in range(1, n - 1):
+            K[i][i - 1], K[i][i], K[i][i + 1] = h[i - 1] / 6, (h[i - 1] + h[i]) / 3, h[i] / 6
+            B[i] = (q[i + 1] - q[i]) / h[i] - (q[i] - q[i - 1]) / h[i - 1]
+        K[-1][-2], K[-1][-1] = h[-1] / 6, h[-1] / 3
+        B[-1] = v1 - (q[-1] - q[-2]) / h[-1]
+        return _gauss(K, B)
+
+    zero = [Fraction(0)] * k
+    base = alphas(zero)
+    cols = []
+    for j in range(k):
+        e = list(zero)
+        e[j] = Fraction(1)
+        cols.append([x - y for x, y in zip(alphas(e), base, strict=True)])
+
+    def diff(a):
+        return [a[i + 1] - a[i] for i in range(n - 1)]
+
+    Db, Dc = diff(base), [diff(c) for c in cols]
+    cons = [(node, Fraction(float(a))) for node, a in ((0, a0), (n - 1, a1)) if a is not None]
+    size = k + len(cons)
+    A = [[Fraction(0)] * size for _ in range(size)]
+    rhs = [Fraction(0)] * size
+    for i in range(k):
+        for j in range(k):
+            A[i][j] = sum(Dc[i][s] * Dc[j][s] / h[s] for s in range(n - 1))
+        rhs[i] = -sum(Dc[i][s] * Db[s] / h[s] for s in range(n - 1))
+    for c, (node, val) in enumerate(cons):
+        for j in range(k):
+            A[k + c][j] = A[j][k + c] = cols[j][node]
+        rhs[k + c] = val - base[node]
+    x = _gauss(A, rhs)[:k]
+    alpha = [base[i] + sum(cols[j][i] * x[j] for j in range(k)) for i in range(n)]
+    return sum(d * d / h[i] for i, d in enumerate(diff(alpha)))
+
+
+@budget(ci=40)
+@given(case=problems(grid=dict(min_n=3, max_n=6), max_dof=3))
+# bug: a_end = 0 fixed on a grid with two short steps: J 5e-7 below the exact optimum
+# (the returned spline misses a_end by 5e-7)
+@example(case=explicit([0.0, 2e-5, 1e-3, 1.0], 0.0, 1.0, a_end=0.0))
+def test_minimize_jerk_equals_the_exact_optimum_on_small_grids(case):
+    """On grids of 3 to 6 nodes the closed form's J equals the exact rational optimum of
+    eqs. (7)-(31) of the same floating-point data, to 1e-9."""
+    t, bd = case
+    J = np.atleast_1d(jk.minimize_jerk(t, **bd.kwargs).jerk_cost)
+    a = bd.arrays
+    for j in range(bd.m):
+        fixed = [None if a[k] is None else a[k][j] for k in ("a_start", "a_end")]
+        want = float(exact_optimum(t, a["q_start"][j], a["q_end"][j], a["v_start"][j],
+                                   a["v_end"][j], *fixed))
+        note(f"joint {j}: J {J[j]!r}, exact {want!r}")
+        assert abs(J[j] - want) <= 1e-9 * want + j_floor(bd)
+
+
+def time_scales():
+    """``c`` in 1e-3..1e3: powers of two (``c t`` exact, the scaled problem exactly the
+    scaled problem) or any factor."""
+    return st.one_of(st.integers(-10, 10).map(lambda k: 2.0**k), log_uniform(1e-3, 1e3))
+
+
+def scaled_grid(t, c):
+    """``(c t, shape error)``: the scaled grid and the largest relative error of its steps
+    against ``c`` times the original steps (rounding of ``c t`` far from zero: the
+    scaled problem is then a slightly different problem)."""
+    tc = c * t
+    assume(bool(np.all(np.diff(tc) > 0)))
+    h = c * np.diff(t)
+    return tc, float(np.max(np.abs(np.diff(tc) - h) / h))
+
+
+def jt5_tolerance(rtol, delta):
+    """``rtol`` plus what a relative change ``delta`` of the steps may do to J T^5."""
+    return rtol + 100.0 * delta
 
 
 @budget(ci=100)
-@given(case=problems(), c=log_uniform(1e-3, 1e3))
+@given(case=problems(), c=time_scales())
 def test_minimize_jerk_jT5_is_invariant_under_time_scaling(case, c):
     """Scaling the time axis by c (velocities / c, accelerations / c^2) scales J by
     c^-5: J T^5 is invariant (1e-6 relative)."""
     t, bd = case
     T = t[-1] - t[0]
-    tc = c * t
-    assume(bool(np.all(np.diff(tc) > 0)))
+    tc, delta = scaled_grid(t, c)
     bc = bd.scaled_time(c)
     J1 = np.atleast_1d(jk.minimize_jerk(t, **bd.kwargs).jerk_cost) * T**5
     J2 = np.atleast_1d(jk.minimize_jerk(tc, **bc.kwargs).jerk_cost) * (tc[-1] - tc[0]) ** 5
-    floor = 1e-20 * float(np.sum(bd.scale() ** 2))
-    np.testing.assert_allclose(J2, J1, rtol=1e-6, atol=floor)
+    note(f"step shape error of c t: {delta:.3g}")
+    np.testing.assert_allclose(J2, J1, rtol=jt5_tolerance(1e-6, delta),
+                               atol=j_floor(bd) * T**5)
 
 
 # ------------------------------------------------------------------------ the NLP
@@ -348,6 +470,12 @@ def seven(lo, hi):
 @example(case=explicit([0.0, 3e-5, 1.0], 0.0, 1.0, a_start=0.0), generous=None)
 # bug: the same, within the library's own 1e-7 but not the 1e-8 asked: a_start = -1.8e-8
 @example(case=explicit([0.0, 5e-5, 1.0], 0.0, 1.0, a_start=0.0), generous=None)
+# bug: free accelerations, no limits: Ipopt's 0-iteration solution is the optimum, but the
+# returned spline (rebuilt from the node positions) has J 1.5e-4 above it
+@example(case=explicit([0.0, 5e-6, 0.5, 1.0 - 5e-6, 1.0], 0.0, 0.0, v_end=1.0),
+         generous=None)
+# bug: a valid but tiny end velocity: ZeroDivisionError (RuntimeWarning: r**2 underflows)
+@example(case=explicit([0.0, 0.5, 1.0], 0.0, 0.0, v_end=1e-200), generous=None)
 def test_nlp_equals_closed_form_when_no_limit_is_active(case, generous):
     """JerkProblem with no limits, or with limits beyond everything the NLP bounds at
     the closed-form optimum (the velocity's and position's Bernstein coefficients),
@@ -379,8 +507,9 @@ def test_nlp_equals_closed_form_when_no_limit_is_active(case, generous):
     J, Jr = np.atleast_1d(sol.jerk_cost), np.atleast_1d(ref.jerk_cost)
     total = float(Jr.sum())
     note(f"J nlp {J.tolist()} closed form {Jr.tolist()}")
-    assert abs(J.sum() - total) <= 1e-7 * total + 1e-300
-    assert np.all(np.abs(J - Jr) <= 1e-7 * total + 1e-300)
+    tol = 1e-7 * total + j_floor(bd)
+    assert abs(J.sum() - total) <= tol
+    assert np.all(np.abs(J - Jr) <= tol)
 
 
 @st.composite
@@ -468,7 +597,7 @@ def active_limit_problems(draw):
     kind = draw(st.sampled_from(sorted(ORDER)))
     f = draw(factors(0.5, 0.95, bd.m, none_ok=False, inf_ok=False), label=kind)
     lim = limits_from(jk.minimize_jerk(t, **bd.kwargs), bd, {kind: f})
-    return t, bd, lim, draw(log_uniform(1e-3, 1e3), label="c")
+    return t, bd, lim, draw(time_scales(), label="c")
 
 
 def _scaled_limits(lim, c):
@@ -484,15 +613,27 @@ def _scaled_limits(lim, c):
 _TIMEOUTS = {"Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded"}
 
 
+def _far_start():
+    """Found by the fuzz campaign: alternating steps (ratio 1000) starting at t = 1e5,
+    at rest with a_start fixed, one jerk limit; scaled by c = 10 the grid starts at 1e6."""
+    w = np.tile([1.0, 1000.0], 4)
+    t = 1e5 + np.r_[0.0, np.cumsum(w)] / w.sum()
+    t, bd = explicit(t, 1.0, 1.0, a_start=1.0)
+    return t, bd, Limits(max_jerk=5.156577638902039), 10.0
+
+
 @budget(ci=30)
 @given(case=active_limit_problems())
+# bug: the original solves (J T^5 = 9.5547); the scaled copy (its grid from t = 1e6 on)
+# raises SolverError "violates jerk (peak/limit = 1.0000015)", though jerk is a linear
+# constraint; the same grid shifted to start at 1e6 fails the same way with c = 1
+@example(case=_far_start())
 def test_nlp_jT5_is_invariant_under_time_scaling(case):
     """The same limited problem with the times scaled by c (velocities and the velocity
     limit / c, accelerations / c^2, jerk limit / c^3): J T^5 equal to 1e-6, and both
     solve or both fail."""
     t, bd, lim, c = case
-    tc = c * t
-    assume(bool(np.all(np.diff(tc) > 0)))
+    tc, delta = scaled_grid(t, c)
     limc = _scaled_limits(lim, c)
     note(f"limits {lim!r}; scaled {limc!r}")
     s1, e1 = solve(JerkProblem(t, limits=lim, **bd.kwargs))
@@ -505,10 +646,12 @@ def test_nlp_jT5_is_invariant_under_time_scaling(case):
         return
     J1 = np.atleast_1d(s1.jerk_cost) * (t[-1] - t[0]) ** 5
     J2 = np.atleast_1d(s2.jerk_cost) * (tc[-1] - tc[0]) ** 5
-    note(f"J T^5: {J1.tolist()} vs {J2.tolist()}; ratios {s1.check.ratios}")
+    note(f"J T^5: {J1.tolist()} vs {J2.tolist()}; ratios {s1.check.ratios}; "
+         f"step shape error of c t: {delta:.3g}")
     total = float(J1.sum())
-    assert abs(J2.sum() - total) <= 1e-6 * total, (J2.sum() / total - 1)
-    assert np.all(np.abs(J2 - J1) <= 1e-6 * total)
+    tol = jt5_tolerance(1e-6, delta) * total + j_floor(bd) * (t[-1] - t[0]) ** 5
+    assert abs(J2.sum() - total) <= tol
+    assert np.all(np.abs(J2 - J1) <= tol)
 
 
 # ------------------------------------------------------------------------ determinism
