@@ -512,13 +512,33 @@ def test_nlp_equals_closed_form_when_no_limit_is_active(case, generous):
     assert np.all(np.abs(J - Jr) <= tol)
 
 
+def reference(t, bd):
+    """The closed-form optimum the limits are set against; where minimize_jerk refuses a
+    well-posed problem (a bug of its own, see the boundary-condition test) the clamped
+    spline through straight-line nodes, so that the NLP properties still see the case."""
+    try:
+        return jk.minimize_jerk(t, **bd.kwargs)
+    except ValueError:
+        event("minimize_jerk refused the problem")
+        a = bd.arrays
+        q = np.linspace(a["q_start"], a["q_end"], t.size)
+        return jk.ClampedCubicSpline(t, q, a["v_start"], a["v_end"])
+
+
+def _closed_form_or_error(t, bd):
+    try:
+        return jk.minimize_jerk(t, **bd.kwargs)
+    except ValueError as exc:
+        return exc
+
+
 @st.composite
 def limited_problems(draw, max_n=NLP_MAX_N, lo=0.3, hi=3.0):
     """``(t, boundary, limits)``: kinematic limits at ``lo..hi`` times the closed-form
     optimum's peaks (each kind set or not, per joint or scalar, inf on some joints),
     position limits around the ends, inside or outside the optimum's overshoot."""
     t, bd = draw(problems(grid=dict(min_n=3, max_n=max_n), max_dof=NLP_MAX_DOF))
-    ref = jk.minimize_jerk(t, **bd.kwargs)
+    ref = reference(t, bd)
     fac = {k: draw(factors(lo, hi, bd.m), label=k) for k in ORDER}
     position = None
     if draw(st.booleans()):
@@ -577,7 +597,7 @@ def test_returned_torque_limited_solution_meets_every_limit(ur5, t, start, move,
     q1 = q0 + np.asarray(move)
     acc = 0.0 if rest and t.size >= 4 else None
     t, bd = explicit(t, q0.tolist(), q1.tolist(), a_start=acc, a_end=acc)
-    ref = jk.minimize_jerk(t, **bd.kwargs)
+    ref = reference(t, bd)
     tight = np.asarray(fac) * np.maximum(rnea_peaks(ur5, ref), 1e-3)
     lim = Limits.from_model(ur5, max_torque=tight) if urdf else Limits(max_torque=tight)
     note(f"limits: {lim!r}")
@@ -596,7 +616,7 @@ def active_limit_problems(draw):
     t, bd = draw(problems(grid=NLP_GRID, max_dof=NLP_MAX_DOF))
     kind = draw(st.sampled_from(sorted(ORDER)))
     f = draw(factors(0.5, 0.95, bd.m, none_ok=False, inf_ok=False), label=kind)
-    lim = limits_from(jk.minimize_jerk(t, **bd.kwargs), bd, {kind: f})
+    lim = limits_from(reference(t, bd), bd, {kind: f})
     return t, bd, lim, draw(time_scales(), label="c")
 
 
@@ -664,9 +684,11 @@ def test_same_input_same_bits_also_across_pickle(case):
     from jerkocp.ocp.solvers import BUILT
 
     t, bd, lim = case
-    a = jk.minimize_jerk(t, **bd.kwargs)
-    b = jk.minimize_jerk(t.copy(), **bd.kwargs)
-    assert np.array_equal(a.c, b.c)
+    a, b = (_closed_form_or_error(tt, bd) for tt in (t, t.copy()))
+    if isinstance(a, ValueError):  # a bug of its own (see the boundary-condition test)
+        assert isinstance(b, ValueError) and str(a) == str(b)
+    else:
+        assert np.array_equal(a.c, b.c)
     prob = JerkProblem(t, limits=lim, **bd.kwargs)
     blob = pickle.dumps(prob)
     s1, e1 = solve(prob)
