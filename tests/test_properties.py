@@ -263,6 +263,9 @@ def explicit(t, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None
 @given(case=problems())
 # bug: a well-posed problem (2 jerks, 2 conditions) refused as over-determined
 @example(case=explicit([0.0, 0.999, 1.0], 0.0, 0.0, v_end=1.0, a_start=0.0))
+# bug: the same on 102 nodes: 100 steps of 1e-5 s, then one of 0.999 s
+@example(case=explicit(np.r_[0.0, np.cumsum(np.r_[np.ones(100), 1e5])] / (100 + 1e5),
+                       0.0, 0.0, a_end=1.0))
 # bug: the fixed a_end = 0 missed by 5.1e-7 (two short steps; see the exact-optimum test)
 @example(case=explicit([0.0, 2e-5, 1e-3, 1.0], 0.0, 1.0, a_end=0.0))
 def test_minimize_jerk_boundary_conditions_and_c2(case):
