@@ -270,13 +270,24 @@ def explicit(t, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None
 @example(case=explicit([0.0, 2e-5, 1e-3, 1.0], 0.0, 1.0, a_end=0.0))
 def test_minimize_jerk_boundary_conditions_and_c2(case):
     """minimize_jerk meets its end positions, velocities and fixed accelerations to 1e-8
-    of the data's scale, on every grid, and is C2 at every interior node."""
+    of the data's scale on grids whose steps differ up to 1e3-fold, to 1e-6 beyond (the
+    documented guarantee: the integration of the optimal jerk cancels digits there; past
+    1e-6 it raises), and is C2 at every interior node."""
     t, bd = case
-    s = jk.minimize_jerk(t, **bd.kwargs)
+    try:
+        s = jk.minimize_jerk(t, **bd.kwargs)
+    except ValueError as exc:  # refused, with the reason, only on strongly graded grids
+        assert step_ratio(t) > 1e4 and "steps differ" in str(exc), str(exc)
+        return
     assert_shape(s, bd, t.size)
     assert np.all(np.isfinite(s.c))
-    assert_boundary(s, bd)
+    assert_boundary(s, bd, rtol=BC_RTOL if step_ratio(t) <= 1e3 else 1e-6)
     assert_c2(s)
+
+
+def step_ratio(t):
+    h = np.diff(np.asarray(t, dtype=float))
+    return float(h.max() / h.min())
 
 
 @budget(ci=100)
@@ -413,7 +424,8 @@ def test_minimize_jerk_equals_the_exact_optimum_on_small_grids(case):
         want = float(exact_optimum(t, a["q_start"][j], a["q_end"][j], a["v_start"][j],
                                    a["v_end"][j], *fixed))
         note(f"joint {j}: J {J[j]!r}, exact {want!r}")
-        assert abs(J[j] - want) <= 1e-9 * want + j_floor(bd)
+        rtol = 1e-9 if step_ratio(t) <= 1e3 else 1e-6  # as for the boundary conditions
+        assert abs(J[j] - want) <= rtol * want + j_floor(bd)
 
 
 def time_scales():

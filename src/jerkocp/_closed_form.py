@@ -99,6 +99,7 @@ class _Projection:
             kkt[:m, :m] = gram
             kkt[:m, m] = kkt[m, :m] = self.g
         self.kkt = kkt
+        self.hn = hn
         self._kkt_pinv = None
         unknowns = hn.size + (0 if fix_start else 1)
         self.overdetermined = unknowns < kkt.shape[0] - (0 if fix_start else 1)
@@ -145,12 +146,41 @@ class _Projection:
             sol, residual = self._kkt_solve(rhs_)
             lam, a1n = sol[:-1], sol[-1]
         scale = 1.0 + np.max(np.abs(r))
-        if np.max(np.abs(residual), initial=0.0) > 1e-8 * scale:
-            raise ValueError(
-                "the boundary conditions, fixed accelerations and via points over-determine "
-                f"the spline on this grid of {self.t.size} nodes: add nodes to `times`."
-            )
-        return a1n / T**2, self.M.T @ (lam / T**3)
+        if np.max(np.abs(residual), initial=0.0) <= 1e-12 * scale:
+            return a1n / T**2, self.M.T @ (lam / T**3)
+        # the Gram matrix squares the representers' condition number (strongly graded
+        # grids): solve the same minimum-norm problem through a QR factorisation instead
+        a1q, uq, res_q = self._qr_solve(r, None if not self.fix_start else a1n)
+        if np.max(np.abs(res_q), initial=0.0) <= 1e-8 * scale:
+            return a1q / T**2, uq / T**3
+        if np.max(np.abs(residual), initial=0.0) <= 1e-8 * scale:
+            return a1n / T**2, self.M.T @ (lam / T**3)
+        raise ValueError(
+            "the boundary conditions, fixed accelerations and via points over-determine "
+            f"the spline on this grid of {self.t.size} nodes: add nodes to `times`."
+        )
+
+    def _qr_solve(self, r, a1n=None):
+        """``(alpha_1, u, residual)`` in normalised time: the least-norm jerk meeting the
+        conditions ``B u_w + g alpha_1 = r`` with ``u_w = sqrt(hn) u`` and ``B`` the
+        representers' interval means weighted by ``sqrt(hn)``, through ``B^T = Q R``
+        (the condition number of ``B``, not of its Gram matrix). A free ``alpha_1`` is
+        the weighted least-squares fit of the conditions."""
+        w = np.sqrt(self.hn)
+        Bt = (self.M * w).T  # (n-1, m)
+        Q, R = np.linalg.qr(Bt)
+        with np.errstate(all="ignore"):
+            rhat = np.linalg.solve(R.T, r)
+            if a1n is None:
+                ghat = np.linalg.solve(R.T, self.g)
+                a1n = (ghat @ rhat) / (ghat @ ghat)
+                rhat = rhat - np.outer(ghat, a1n)
+            uw = Q @ rhat
+            u = uw / w[:, None]
+            res = (self.M * self.hn) @ u + np.outer(self.g, a1n) - r
+        if not np.all(np.isfinite(res)):
+            res = np.full_like(res, np.inf)
+        return a1n, u, res
 
 
 def _integrate(h, q1, v1, a1, u):
@@ -294,4 +324,29 @@ def minimize_jerk(times, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a
     proj = _Projection(t, v["a_start"] is not None, v["a_end"] is not None, via_times)
     a1, u = proj.solve(v["q_start"], v["q_end"], v["v_start"], v["v_end"],
                        v["a_start"], v["a_end"], via_q)
-    return _spline_from_projection(t, proj, a1, u, v["q_start"], v["v_start"], jd.scalar)
+    c, last = _integrate(proj.h, v["q_start"], v["v_start"], a1, u)
+    err = _end_error(t, last, v)
+    if not err <= 1e-6:
+        ratio = float(np.max(np.diff(t)) / np.min(np.diff(t)))
+        raise ValueError(
+            f"the grid's steps differ {ratio:.3g}-fold: the optimum's end conditions come "
+            f"out only to {err:.2g} of the motion's scale; use steps within ~1e4 of each "
+            "other here")
+    return ClampedCubicSpline.construct_fast(c[..., 0] if jd.scalar else c, t, True, 0)
+
+
+def _end_error(t, last, v):
+    """How far the integrated end state misses the end conditions, relative to the
+    motion's scale (positions, and velocities and accelerations times T and T^2): about
+    1e-16 on ordinary grids, up to ~1e-7 when the steps differ 1e4-fold or more."""
+    T = t[-1] - t[0]
+    q_end, v_end, a_end = last
+    scale = 1.0 + np.max(np.abs(np.r_[v["q_start"], v["q_end"], v["v_start"] * T,
+                                      v["v_end"] * T]))
+    err = [np.abs(q_end - v["q_end"]), np.abs(v_end - v["v_end"]) * T]
+    if v["a_end"] is not None:
+        err.append(np.abs(a_end - v["a_end"]) * T * T)
+    err = float(np.max(np.concatenate(err))) / scale
+    return err if np.isfinite(err) else np.inf
+
+

@@ -111,9 +111,9 @@ def scale_positions(points, extra=()):
     for e in extra:
         r = np.maximum(r, np.abs(np.asarray(e, dtype=float)))
     top = float(np.max(r)) if r.size else 0.0
-    floor = max(top * 1e-6, np.finfo(float).tiny * 1e10)
-    if top == 0.0:  # nothing moves: any unit will do, keep the numbers as they are
-        floor = 1.0
+    # below 1e-100 a unit's square and fifth powers of it would underflow: such motions
+    # are nothing, and any unit will do (as when nothing moves at all)
+    floor = 1.0 if top < 1e-100 else top * 1e-6
     return c, np.maximum(r, floor)
 
 
