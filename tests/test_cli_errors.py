@@ -272,7 +272,8 @@ CASES = [
     Case("limits-below-the-average-speed", plan(), r"`max_velocity` 0.1 .*below the average "
                                                    r"speed",
          prob(FREE + "limits: {max_velocity: 0.1}\n")),
-    Case("limits-infeasible", plan(), r"no plan: the limits admit",
+    Case("limits-infeasible", plan(),
+         r"no plan: the limits need at least 3.618\d* s \(the grid spans 2 s\)",
          prob("times: [0, 0.5, 1, 1.5, 2]\nq_start: 0.2\nq_end: 0.8\n"
               "limits: {max_velocity: 0.31, max_acceleration: 0.2}\n")),
     Case("robot-unknown", plan(), r"field `robot`: unknown robot .*kuka",

@@ -520,10 +520,8 @@ class JerkProblem(Formulation):
         except InfeasibleError as exc:
             self._raise_if_too_short(spec, settings, exc)
             raise
-        if any(k.needs_robot for k in self.kinds) and not self._closed_form_holds():
-            # proving torque limits infeasible takes Ipopt long (its restoration phase):
-            # the minimum duration answers first when the grid is too short
-            self._raise_if_too_short(spec, settings)
+        # the problem itself first: a minimum-time solve with torque limits costs several
+        # solves (its refinement rounds), paid only when the grid turns out too short
         try:
             return solve_checked(self, spec, settings)
         except InfeasibleError as exc:
@@ -534,16 +532,6 @@ class JerkProblem(Formulation):
     # ------------------------------------------------------------------ minimum duration
     def _duration_matters(self):
         return any(k.order in (1, 2, 3) or k.needs_robot for k in self.kinds)
-
-    def _closed_form_holds(self):
-        """Whether the unconstrained optimum already meets every limit (then the problem
-        is feasible)."""
-        s = self._closed_form(self._span())
-        if s is None:
-            return False
-        from .check import check
-
-        return not check(s, self.kinds, self.m, self._dynamics).violations()
 
     def min_duration(self, **options):
         """The shortest duration of this grid's shape (scaled uniformly, via times with
@@ -569,6 +557,12 @@ class JerkProblem(Formulation):
         duration is long enough, or the minimum could not be certified (the minimum-time
         solve stopped early: the caller goes on with the problem itself)."""
         T = self._span()
+        # the question is the problem's, not this solve's sampling: at least the default
+        # torque instants and refinements (a solve asked with none still gets an answer)
+        default = SolveSettings()
+        settings = settings.replace(
+            torque_samples=max(settings.torque_samples, default.torque_samples),
+            max_refinements=max(settings.max_refinements, default.max_refinements))
         try:
             T_min = MinDuration(self).solve(spec, settings)
         except InfeasibleError as exc:
@@ -611,7 +605,10 @@ class MinDuration(JerkProblem):
     def _feasible_duration(self):
         """A duration at which the unconstrained optimum meets every limit, torque
         included (an upper bound of the minimum and a feasible first guess): the
-        kinematic stretch, then doubling and bisection on the true peaks."""
+        kinematic stretch, then doubling and bisection on the true peaks. When even the
+        slowest motion along that path breaks a torque limit (gravity alone does, at rest
+        on it), no duration makes it hold: the kinematic stretch is the first guess and
+        the solver finds another path."""
         if self._tg_cache is not None:
             return self._tg_cache
         from .check import check
@@ -622,6 +619,9 @@ class MinDuration(JerkProblem):
             s = self._closed_form(T)
             return s is not None and not check(s, self.kinds, self.m, self._dynamics).violations()
 
+        if not holds(T) and not holds(T * 1e4):
+            self._tg_cache = T
+            return T
         if not holds(T):
             lo = T
             for _ in range(30):
@@ -645,11 +645,9 @@ class MinDuration(JerkProblem):
 
     def solve(self, spec, settings):
         """The minimum duration (s)."""
-        if "mu_strategy" not in spec.options:
-            # as for time_optimal: a fixed decrease of the barrier from 0.1 first slows
-            # the motion down, then takes it back in many steps
-            spec = SolverSpec(spec.name, {**spec.options, "mu_strategy": "adaptive"},
-                              spec.verbose)
+        # as for time_optimal: a fixed decrease of the barrier from 0.1 first slows the
+        # motion down, then takes it back in many steps
+        spec = spec.with_defaults(mu_strategy="adaptive")
         sol = solve_checked(self, spec, settings)
         return sol.duration
 

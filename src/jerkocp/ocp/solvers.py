@@ -124,8 +124,8 @@ def solver_errors(spec):
         yield
     except RuntimeError as exc:
         reason = casadi_reason(exc)
-        if spec.options:
-            names = ", ".join(f"`{k}`" for k in sorted(spec.options))
+        if spec.given:
+            names = ", ".join(f"`{k}`" for k in sorted(spec.given))
             raise ValueError(f"`solver={spec.name!r}` does not accept the options given "
                              f"({names}): {reason}") from None
         raise SolverError(f"{spec.name} failed: {reason}", status="exception") from None
@@ -144,7 +144,7 @@ def _merge(base, extra):
 class SolverSpec:
     """Which solver, with which options; builds the CasADi function for a problem."""
 
-    def __init__(self, name, options, verbose=False):
+    def __init__(self, name, options, verbose=False, defaults=None):
         if not isinstance(name, str):
             raise TypeError("`solver` must be a string.")
         name = name.lower()
@@ -158,10 +158,17 @@ class SolverSpec:
         if not available:
             raise ValueError(f"`solver={name!r}` is not available in this CasADi build.")
         self.name = name
-        self.options = dict(options)
+        self.given = dict(options)  # the caller's: the suspects when CasADi refuses one
+        self.options = {**(defaults or {}), **self.given}
         self.verbose = bool(verbose)
         self.nlp = name == "ipopt"
         self.key = (name, repr(sorted(self.options.items())), self.verbose)
+
+    def with_defaults(self, **defaults):
+        """The same spec, with option values the library chooses unless the caller did."""
+        return SolverSpec(self.name, self.given, self.verbose,
+                          {**defaults, **{k: v for k, v in self.options.items()
+                                          if k not in self.given}})
 
     def build(self, problem, is_qp):
         """An ``nlpsol`` (Ipopt) or ``qpsol`` (a QP plugin) for the problem dict."""

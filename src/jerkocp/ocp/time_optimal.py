@@ -117,8 +117,7 @@ class TimeOptimalProblem(WaypointProblem):
             self._settings.replace(warm_start=warm_start, verbose=verbose), dict(options))
         # the barrier parameter follows the progress (Mehrotra's rule): a fixed decrease
         # from 0.1 first slows the whole motion down, then takes it back in many steps
-        options.setdefault("mu_strategy", "adaptive")
-        spec = SolverSpec("ipopt", options, verbose)
+        spec = SolverSpec("ipopt", options, verbose, {"mu_strategy": "adaptive"})
         self.precheck()
         self._phase, self._start, self._cap = "time", None, None
         fastest = solve_checked(self, spec, settings)
