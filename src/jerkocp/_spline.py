@@ -118,7 +118,7 @@ class ClampedCubicSpline(PPoly):
         super().__init__(_coefficients(h, q, alpha), t, extrapolate=True)
 
     @classmethod
-    def _from_nodes(cls, times, positions, accelerations):
+    def from_nodes(cls, times, positions, accelerations):
         """Build from node positions and accelerations that already satisfy
         ``K alpha = B`` (no checks, no solve); velocities follow from eq. (2)."""
         c = _coefficients(np.diff(times), positions, accelerations)

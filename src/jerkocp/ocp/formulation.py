@@ -145,6 +145,34 @@ class Formulation:
         self._base = None
         self._digest = None
 
+    # -- the interface of the routes that consume a formulation (linear.py) ----------
+    @property
+    def solve_settings(self):
+        """The :class:`~jerkocp.ocp.solve.SolveSettings` given to the constructor."""
+        return self._settings
+
+    @property
+    def has_cost_terms(self):
+        """Whether cost terms were added (:meth:`add_cost`)."""
+        return bool(self._user_f)
+
+    def transcription(self, settings, sc=None):
+        """``(tr, user_rows, inputs)``: the transcription with the initial refinement
+        of ``settings``, the rows of the user's constraints, and the solver's inputs
+        (bounds, parameters) in the units of ``sc`` (default: :meth:`scaling`)."""
+        sc = self.scaling(settings) if sc is None else sc
+        tr, _, user_rows, _ = self._transcribe(1, self.initial_refinement(settings))
+        inputs = self.numbers(Unbuilt(tr, user_rows), settings, sc).inputs
+        return tr, user_rows, inputs
+
+    def scaling(self, settings):
+        """The :class:`Scaling` (units) a solve with ``settings`` uses."""
+        return self._scaling(settings)
+
+    def span(self):
+        """The duration of the reference grid (s)."""
+        return self._span()
+
     # -- hooks for the subclasses ------------------------------------------------------
     def _d_ref(self):
         """Interval durations in units of T0 (fixed and scaled timing)."""
@@ -169,6 +197,9 @@ class Formulation:
         raise NotImplementedError
 
     def _scaling(self, settings):
+        raise NotImplementedError
+
+    def _span(self):
         raise NotImplementedError
 
     def _guess(self, settings, sc):
@@ -542,3 +573,11 @@ def precheck_points(named):
 
 
 __all__ += ["precheck_points", "Precheck", "scale_positions"]
+
+
+class Unbuilt:
+    """A transcription without a solver, where the assembly of the inputs wants a
+    built problem."""
+
+    def __init__(self, tr, user_rows):
+        self.tr, self.user_rows = tr, user_rows

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .check import check
-from .formulation import Numbers, Scaling
+from .formulation import Numbers, Scaling, Unbuilt
 from .solve import Solution
 from .transcription import FIXED
 
@@ -36,13 +36,12 @@ def _spm(x):
 
 def _reduced(prob, sc):
     """``(A, z0, RA, r0, C, d, tr)`` at the problem's data in the units of ``sc``."""
-    if prob._user_f:
+    if prob.has_cost_terms:
         raise ValueError("method='linear' solves the jerk objective alone; added cost terms "
                          "need method='nlp'.")
-    tr, _, user_rows, _ = prob._transcribe(1, prob.initial_refinement(prob._settings))
-    n, m = tr.n, tr.m
     # bounds of the fixed values and of the via and user rows, from the shared assembly
-    inputs = prob.numbers(_Bare(tr, user_rows), prob._settings, sc).inputs
+    tr, _, inputs = prob.transcription(prob.solve_settings, sc)
+    n, m = tr.n, tr.m
     lbx, ubx, lbg = inputs["lbx"], inputs["ubx"], inputs["lbg"]
     # the end positions and velocities are eliminated; fixed accelerations stay conditions
     fixed = np.unique(np.concatenate([tr.index(what, list(nodes)).ravel()
@@ -93,18 +92,11 @@ def _reduced(prob, sc):
                 inner=inner_q, fixed=fixed, others=others, xf=xf)
 
 
-class _Bare:
-    """A transcription without a solver, where the shared assembly wants a ``Built``."""
-
-    def __init__(self, tr, user_rows):
-        self.tr, self.user_rows = tr, user_rows
-
-
 def quadratic_form(prob):
     """``(G, H, f0)`` of eqs. (26)-(28) at the current boundary data (dense arrays), in
     real units: ``sum_j w_j J_j(q*) = q*^T G q* + 2 H q* + f0`` with ``q* =
     vec(interior nodes)`` (joint by joint, node fastest)."""
-    T = prob._span()
+    T = prob.span()
     sc = Scaling(np.zeros(prob.m), np.ones(prob.m), T, prob.weights / T**5)
     red = _reduced(prob, sc)
     RA, r0 = red["RA"], red["r0"]
@@ -124,7 +116,7 @@ def solve_linear(prob, settings, options):
     if prob.timing != FIXED:
         raise ValueError("method='linear' needs a fixed duration (no `time_weight`).")
     t0 = time.perf_counter()
-    sc = prob._scaling(settings)
+    sc = prob.scaling(settings)
     red = _reduced(prob, sc)
     RA, r0, C, d = red["RA"], red["r0"], red["C"], red["d"]
     nr, k = RA.shape
@@ -153,7 +145,7 @@ def solve_linear(prob, settings, options):
     w[red["others"]] = red["A"] @ qstar + red["z0"]
     elapsed = time.perf_counter() - t0
 
-    traj = prob.decode(_Bare(tr, []), Numbers({}, sc), w)
+    traj = prob.decode(Unbuilt(tr, []), Numbers({}, sc), w)
     e = RA @ qstar + r0
     chk = check(traj, prob.kinds, prob.m, None, settings.check_density)
     return Solution(trajectory=traj, jerk_cost=traj.jerk_cost, objective=float(e @ e) * sc.F0,

@@ -72,7 +72,7 @@ def minimize_jerk_dense(times, q_start, q_end, v_start=0.0, v_end=0.0, *, litera
     alpha = np.linalg.solve(_dense_K(h), rhs(h, q, v1, vn))
     if jd.scalar:
         q, alpha = q[:, 0], alpha[:, 0]
-    return ClampedCubicSpline._from_nodes(t, q, alpha)
+    return ClampedCubicSpline.from_nodes(t, q, alpha)
 
 
 def _dense_K(h):
