@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from scipy.interpolate import PPoly
+from scipy.interpolate import CubicSpline, PPoly
 
 from jerkocp import ClampedCubicSpline
 
@@ -91,3 +91,28 @@ def test_derivative_returns_plain_ppoly():
 def test_incorrect_inputs(kwargs, exc, match):
     with pytest.raises(exc, match=match):
         ClampedCubicSpline(**kwargs)
+
+
+@pytest.mark.parametrize("n_dof", [None, 3])
+def test_equals_scipy_cubic_spline_with_first_derivative_ends(rng, n_dof):
+    """Oracle: scipy's CubicSpline with the end velocities as first-derivative
+    conditions is the same C2 interpolant (an independent implementation)."""
+    t = np.cumsum(rng.uniform(0.05, 1.0, 40)) - 0.3
+    shape = (t.size,) if n_dof is None else (t.size, n_dof)
+    q = rng.normal(size=shape)
+    v0 = rng.normal(size=() if n_dof is None else (n_dof,))
+    v1 = rng.normal(size=() if n_dof is None else (n_dof,))
+    ours = ClampedCubicSpline(t, q, v0, v1)
+    ref = CubicSpline(t, q, bc_type=((1, v0), (1, v1)))
+    ts = np.linspace(t[0], t[-1], 4001)
+    for nu in range(4):
+        scale = np.abs(ref(ts, nu)).max()
+        np.testing.assert_allclose(ours(ts, nu), ref(ts, nu), rtol=0, atol=1e-10 * scale)
+
+
+def test_evaluation_outside_the_span_is_refused():
+    s = ClampedCubicSpline([0.0, 0.4, 1.0], [0.0, 0.3, 1.0])
+    assert float(s(1.0 + 1e-12)) == float(s(1.0))  # rounding at an end is the end
+    for x in (1.5, -0.01, np.nan, [0.5, 2.0]):
+        with pytest.raises(ValueError, match="outside the trajectory's span"):
+            s(x)

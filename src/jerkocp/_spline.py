@@ -178,6 +178,31 @@ class ClampedCubicSpline(PPoly):
         """``t_n - t_1``."""
         return float(self.x[-1] - self.x[0])
 
+    def __call__(self, x, nu=0, extrapolate=None):
+        """Evaluate the ``nu``-th derivative at ``x`` (s), within the span only.
+
+        A trajectory is not extrapolated: past its ends the last cubic would go on
+        (a move that ends at rest would move away again), so a time outside
+        ``[t_1, t_n]`` by more than 1e-9 of the span raises ``ValueError`` (clip the
+        times to hold the end state: ``s(np.clip(t, *s.x[[0, -1]]))``). Times within
+        that rounding of an end are evaluated at the end.
+        """
+        xa = np.asarray(x, dtype=float)
+        lo, hi = self.x[0], self.x[-1]
+        if xa.size:
+            tol = 1e-9 * (hi - lo)
+            bad = ~((xa >= lo - tol) & (xa <= hi + tol))
+            if np.any(bad):
+                first = float(xa[bad].flat[0])
+                raise ValueError(
+                    f"`x` = {first:g} lies outside the trajectory's span [{lo:g}, {hi:g}] "
+                    "s: a trajectory is not extrapolated (clip the times to hold the "
+                    "end state).")
+            if np.any((xa < lo) | (xa > hi)):
+                xa = np.clip(xa, lo, hi)
+            x = xa
+        return super().__call__(x, nu, extrapolate)
+
     # PPoly's derivative/antiderivative would build this class around a polynomial of
     # another degree; return plain PPoly objects instead.
     def derivative(self, nu=1):

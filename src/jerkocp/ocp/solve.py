@@ -167,6 +167,11 @@ class Solution:
         if self.dynamics is None:
             raise ValueError("this problem has no `robot`: torques are not defined.")
         t = np.atleast_1d(as_array(t, "t"))
+        lo, hi = self.times[0], self.times[-1]
+        outside = (t < lo - 1e-9 * (hi - lo)) | (t > hi + 1e-9 * (hi - lo))
+        if np.any(outside):
+            raise ValueError(f"`t` = {float(t[outside][0]):g} lies outside the trajectory's "
+                             f"span [{lo:g}, {hi:g}] s: torques are not extrapolated.")
         return torque_along(self.dynamics, self.trajectory, t)
 
     def __repr__(self):
