@@ -15,7 +15,7 @@ def _data(rng, n_dof):
 
 
 def test_paper_case_exact_value_and_formula():
-    """MATH.md: J = 1.3501125003742822 at h = 0.02 and J = 1.35 (1 + h^2/4.8 + O(h^4))."""
+    """docs/theory.md: J = 1.3501125003742822 at h = 0.02 and J = 1.35 (1 + h^2/4.8 + O(h^4))."""
     s = minimize_jerk(np.linspace(0.0, 2.0, 101), 0.2, 0.8)
     assert s.jerk_cost == pytest.approx(1.3501125003742822, rel=1e-13)
     for n in (11, 21, 51, 201, 1001, 10001):

@@ -49,7 +49,7 @@ def test_spline_of_samples_converges_to_the_law(law):
 def test_paper_values_and_end_accelerations():
     assert laws.trigonometric(0.2, 0.8, 0, 2).jerk_cost == pytest.approx(1.3519535534652)
     q = laws.quintic(0.2, 0.8, 0, 2)
-    assert float(q(0.0, 2)) == pytest.approx(5 * 0.6 / 4)  # MATH.md: q''(t1) = 5 dq / T^2
+    assert float(q(0.0, 2)) == pytest.approx(5 * 0.6 / 4)  # q''(t1) = 5 dq / T^2
     assert abs(float(q(0.0, 3))) < 1e-12 and abs(float(q(2.0, 3))) < 1e-12  # zero end jerk
     m = laws.minimum_jerk(0.2, 0.8, 0, 2)
     assert abs(float(m(0.0, 2))) < 1e-14 and abs(float(m(2.0, 2))) < 1e-12

@@ -42,7 +42,9 @@ def test_without_limits_equals_minimize_jerk(rng, method, case):
         t = random_grid(rng, 60, t0=0.3, span=1.7)
         v0, v1 = 0.3, -0.2
     sol = JerkProblem(t, q0, q1, v0, v1, **kw).solve(method=method)
-    assert sol.success and sol.method == method
+    assert sol.method == method
+    assert sol.status in (("Solve_Succeeded", "Solved_To_Acceptable_Level")
+                          if method == "nlp" else ("solved",))
     ref = jk.minimize_jerk(t, q0, q1, v0, v1, **kw)
     assert_close_to_closed_form(sol, ref)
     if case == "via":
@@ -95,7 +97,12 @@ def test_each_limit_active_respected_and_monotone(kind):
     for v in values:
         lim = Limits(**{field: v})
         sol = JerkProblem(T, Q0, Q1, limits=lim).solve()
-        assert sol.success
+        assert sol.status == "Solve_Succeeded"
+        ratio = sol.check.ratios[kind]
+        order = {"velocity": 1, "acceleration": 2, "jerk": 3}[kind]
+        free_traj = jk.minimize_jerk(T, Q0, Q1)
+        binding = np.abs(free_traj(dense(free_traj), order)).max() > v
+        assert ratio <= 1 + 1e-6 and (ratio >= 1 - 1e-6 if binding else ratio < 1)
         _check_dense(sol.trajectory, lim.resolve(1))
         costs.append(sol.jerk_cost)
         assert sol.check.ratios[kind] <= 1 + 1e-6
@@ -157,7 +164,8 @@ def test_iteration_limit_raises_solver_error():
         prob.solve(max_iter=2)
     assert info.value.status == "Maximum_Iterations_Exceeded"
     assert isinstance(info.value, jk.JerkOCPError)
-    assert prob.solve().success  # the same problem converges without the cap
+    sol = prob.solve()  # the same problem converges without the cap
+    assert sol.status == "Solve_Succeeded" and sol.iterations > 2
 
 
 @pytest.mark.parametrize("solver", ["qpoases", "highs"])

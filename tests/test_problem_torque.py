@@ -44,7 +44,7 @@ def test_appendix_a_torque_limited_plan(appendix):
     tight = np.minimum(urdf.max_torque, np.abs(tau_free).max(0) * [0.7, 2, 2, 0.8, 2, 0.8])
     lim = urdf.replace(max_torque=tight)
     sol = JerkProblem(t, APPENDIX_Q0, APPENDIX_Q1, robot=appendix, limits=lim).solve()
-    assert sol.success
+    assert sol.jerk_cost.sum() > free.jerk_cost.sum() * (1 + 1e-3)  # the limits are active
     ts, tau = dense_torque(appendix, sol.trajectory)
     assert np.all(np.abs(tau) <= tight * (1 + 1e-6))
     assert_kinematic_limits(sol.trajectory, lim.resolve(6), ts)
