@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 
 import numpy as np
 import scipy.sparse as sp
@@ -62,8 +63,10 @@ def _scaling_row(n, dense_max, kkt_max, ipopt_max, nm_max):
     def proj():
         return jk.minimize_jerk(*args)
 
-    def dense():
-        return jk.minimize_jerk_dense(*args, literal=True)
+    def dense():  # timed as printed; its ill-conditioning is the point of the comparison
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", jk.IllConditionedWarning)
+            return jk.minimize_jerk_dense(*args, literal=True)
 
     def kkt():
         return sparse_kkt(*args)

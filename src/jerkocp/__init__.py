@@ -11,7 +11,7 @@ from ._closed_form import minimize_jerk
 from ._planner import JerkPlanner
 from ._spline import ClampedCubicSpline
 from .dynamics import inverse_dynamics
-from .exceptions import InfeasibleError, JerkOCPError, SolverError
+from .exceptions import IllConditionedWarning, InfeasibleError, JerkOCPError, SolverError
 from .ocp.limits import Limits
 from .ocp.problem import JerkProblem
 from .ocp.solve import Solution
@@ -42,4 +42,5 @@ __all__ = [
     "JerkOCPError",
     "InfeasibleError",
     "SolverError",
+    "IllConditionedWarning",
 ]

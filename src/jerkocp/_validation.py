@@ -20,12 +20,17 @@ def as_array(value, name: str) -> np.ndarray:
         raise TypeError(f"`{name}` must be numeric, not None.")
     try:
         arr = np.asarray(value)
+    except OverflowError:  # integers beyond 64 bits
+        arr = np.asarray(value, dtype=object)
     except (ValueError, TypeError) as exc:  # ragged nested sequences
         raise ValueError(f"`{name}` must be a rectangular array of numbers ({exc}).") from None
     if arr.dtype.kind not in "iuf":
         if arr.dtype.kind == "O":
             try:
                 arr = arr.astype(float)
+            except OverflowError:
+                raise ValueError(f"`{name}` is too large for a float (above 1.8e308)."
+                                 ) from None
             except (TypeError, ValueError):
                 raise TypeError(f"`{name}` must be numeric, got {type(value).__name__}.") from None
         else:
@@ -91,6 +96,8 @@ def as_joint_values(n_dof: int | None = None, n_dof_name: str = "the other input
             arrays[name] = None
             continue
         if type(value) is float or type(value) is int:  # the common case, fast
+            if type(value) is int and abs(value) > 1e308:
+                raise ValueError(f"`{name}` is too large for a float (above 1.8e308).")
             if not math.isfinite(value):
                 raise ValueError(f"`{name}` must contain only finite values.")
             arrays[name] = np.array(float(value))

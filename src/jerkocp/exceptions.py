@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["JerkOCPError", "InfeasibleError", "SolverError"]
+__all__ = ["JerkOCPError", "InfeasibleError", "SolverError", "IllConditionedWarning"]
 
 
 class JerkOCPError(RuntimeError):
@@ -51,3 +51,9 @@ class InfeasibleError(JerkOCPError):
 
 class SolverError(JerkOCPError):
     """The solver stopped without converging (iteration limit, restoration failure, ...)."""
+
+
+class IllConditionedWarning(UserWarning):
+    """A dense linear system was too ill-conditioned for its result to be trusted (the
+    paper's dense route on strongly graded grids); the message gives the estimated
+    relative error and the route that avoids it."""

@@ -22,6 +22,7 @@ from scipy.optimize import minimize
 
 from .._closed_form import minimize_jerk
 from .._spline import ClampedCubicSpline
+from .._validation import as_positive
 from . import laws
 from .dense import jerk_cost_of_nodes
 
@@ -33,12 +34,23 @@ CASE = {"t_start": 0.0, "t_end": 2.0, "q_start": 0.2, "q_end": 0.8, "v_start": 0
         "v_end": 0.0}
 #: The sampling steps of Table 1, in seconds.
 STEPS = (0.2, 0.1, 0.04, 0.02)
+#: the finest grid :func:`grid` makes (Table 1's Nelder-Mead search is O(n^3) per run)
+MAX_INTERVALS = 1000
 
 
 def grid(h: float) -> np.ndarray:
-    """The uniform grid of step ``h`` over the test motion's span."""
-    n = int(round((CASE["t_end"] - CASE["t_start"]) / h)) + 1
-    return np.linspace(CASE["t_start"], CASE["t_end"], n)
+    """The uniform grid of step ``h`` over the test motion's span (``h`` must divide it
+    into a whole number of intervals, at most :data:`MAX_INTERVALS`)."""
+    h = as_positive(h, "h")
+    span = CASE["t_end"] - CASE["t_start"]
+    k = span / h
+    if abs(k - round(k)) > 1e-9 * k:
+        raise ValueError(f"step `h` = {h:g} s must divide the motion's {span:g} s into a "
+                         "whole number of intervals.")
+    if round(k) > MAX_INTERVALS:
+        raise ValueError(f"step `h` = {h:g} s makes {round(k)} intervals; the Nelder-Mead "
+                         f"column of Table 1 is limited to {MAX_INTERVALS}.")
+    return np.linspace(CASE["t_start"], CASE["t_end"], int(round(k)) + 1)
 
 
 def _trig():
@@ -102,7 +114,11 @@ def table1(steps=STEPS) -> dict:
         ``{"steps": [...], "rows": [{"method", "formula", "values"}, ...]}`` with the
         rows in the paper's order and one value per step (rad^2/s^5).
     """
-    steps = [float(h) for h in steps]
+    if isinstance(steps, (str, bytes)) or not np.iterable(steps) or not len(steps):
+        raise ValueError("`steps` must be a non-empty sequence of positive step sizes (s).")
+    steps = [as_positive(h, "steps") for h in steps]
+    for h in steps:
+        grid(h)  # every step checked before the first (slow) column is computed
     per_step = [methods(h) for h in steps]
     rows = []
     for name in per_step[0]:

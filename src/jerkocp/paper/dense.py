@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.linalg import solveh_banded
 
 from .._spline import ClampedCubicSpline, jerk_of_accelerations, rhs, stiffness_banded
 from .._validation import as_joint_values, as_times
+from ..exceptions import IllConditionedWarning
 
 __all__ = ["minimize_jerk_dense", "jerk_cost_of_nodes"]
 
@@ -26,7 +29,10 @@ def minimize_jerk_dense(times, q_start, q_end, v_start=0.0, v_end=0.0, *, litera
     ``G = C^T C`` and solves eq. (30) as the least-squares problem it is the normal
     equation of: the same optimum with the square root of the condition number.
 
-    Returns a :class:`ClampedCubicSpline` through the optimal nodes.
+    Returns a :class:`ClampedCubicSpline` through the optimal nodes. When the dense
+    system is too ill-conditioned for the result to hold six digits (``eps`` times its
+    condition number above 1e-6: strongly graded grids, or ``literal=True`` beyond
+    about 60 nodes) an :class:`~jerkocp.exceptions.IllConditionedWarning` says so.
 
     Examples
     --------
@@ -60,6 +66,7 @@ def minimize_jerk_dense(times, q_start, q_end, v_start=0.0, v_end=0.0, *, litera
             G = A.T @ E @ A  # eq. (26)
             H = A0.T @ E @ A  # eq. (27)
             qstar = np.linalg.solve(G, -H.T)  # eq. (31)
+            cond = np.linalg.cond(G)
         else:
             # E = D^T W D with D the difference matrix and W = diag(1/h): G = C^T C and
             # H^T = C^T C0, so eq. (30) is the normal equation of min |C q* + C0|,
@@ -67,12 +74,30 @@ def minimize_jerk_dense(times, q_start, q_end, v_start=0.0, v_end=0.0, *, litera
             w = np.sqrt(1.0 / h)[:, None]
             C = w * np.diff(A, axis=0)
             C0 = w * np.diff(A0, axis=0)
-            qstar = np.linalg.lstsq(C, -C0, rcond=None)[0]
+            qstar, _, _, sv = np.linalg.lstsq(C, -C0, rcond=None)
+            cond = sv[0] / sv[-1] if sv[-1] > 0 else np.inf
+        _warn_if_ill_conditioned(cond, h, literal)
         q = np.vstack([q1, qstar, qn])
     alpha = np.linalg.solve(_dense_K(h), rhs(h, q, v1, vn))
     if jd.scalar:
         q, alpha = q[:, 0], alpha[:, 0]
     return ClampedCubicSpline.from_nodes(t, q, alpha)
+
+
+#: the estimated relative error of the interior positions above which the result is
+#: flagged (``eps * cond``: the backward-stable solve's forward error bound)
+TRUSTED = 1e-6
+
+
+def _warn_if_ill_conditioned(cond, h, literal):
+    err = np.finfo(float).eps * cond
+    if not err <= TRUSTED:
+        system = "G of eq. (26)" if literal else "the least-squares form of eq. (30)"
+        warnings.warn(
+            f"minimize_jerk_dense: {system} is ill-conditioned on this grid (condition "
+            f"number {cond:.2g}, step ratio {h.max() / h.min():.2g}): the positions may be "
+            f"wrong by up to {err:.2g} relative; minimize_jerk solves the same problem in "
+            "O(n) without this loss.", IllConditionedWarning, stacklevel=3)
 
 
 def _dense_K(h):
