@@ -10,6 +10,7 @@ from . import dynamics, io, laws, paper, plotting, robots
 from ._closed_form import minimize_jerk
 from ._planner import JerkPlanner
 from ._spline import ClampedCubicSpline
+from .batch import BatchError, solve_many
 from .dynamics import inverse_dynamics
 from .exceptions import InfeasibleError, JerkOCPError, SolverError
 from .ocp.limits import Limits
@@ -32,6 +33,8 @@ __all__ = [
     "TimeJerkProblem",
     "TimeOptimalProblem",
     "time_optimal",
+    "solve_many",
+    "BatchError",
     "inverse_dynamics",
     "robots",
     "dynamics",
