@@ -4,6 +4,7 @@ A bad command line, problem file or option, and a plan the solver cannot make, e
 with status 2 after one line on stderr, ``jerkocp COMMAND: error: ...``, naming the
 option or field in backticks; ``jerkocp plan`` then writes no output at all (every
 output goes to a temporary first and is moved into place only when all succeeded).
+``jerkocp plan A B ... --out-dir DIR`` plans many files (:mod:`jerkocp._plan_many`).
 """
 
 from __future__ import annotations
@@ -225,6 +226,19 @@ def _write(pf, traj, sol, tmp, opts):
 def _cmd_plan(args) -> int:
     from ._atomic import OutputSet
 
+    if args.out_dir is not None:
+        from ._plan_many import run
+
+        return run(args)
+    if args.out is None:
+        raise CommandError("missing `--out` (one problem) or `--out-dir` (any number)")
+    if len(args.problem) > 1:
+        raise CommandError(f"`--out` takes one problem, got {len(args.problem)}: give "
+                           "`--out-dir` for many")
+    for option in ("format", "workers", "scheduler", "tls_ca_file", "tls_cert", "tls_key"):
+        if getattr(args, option) is not None:
+            raise CommandError(f"`--{option.replace('_', '-')}` needs `--out-dir`")
+    args.problem = args.problem[0]
     opts = _plan_options(args)
     pf = _read_problem(args.problem)
     options = _solver_options(pf, opts)
@@ -290,13 +304,25 @@ def add_commands(sub) -> None:
                        description="Plan from a problem file; write samples as CSV or "
                                    "JSON (and a plot). Errors: one line, exit status 2, "
                                    "nothing written.")
-    p.add_argument("problem", help="problem file, .json, .yaml or .yml")
-    p.add_argument("--out", required=True,
+    p.add_argument("problem", nargs="+", help="problem file(s), .json, .yaml or .yml")
+    p.add_argument("--out", default=None,
                    help="output file, .csv or .json (missing folders are created)")
+    p.add_argument("--out-dir", default=None, metavar="DIR",
+                   help="many problems: one output per file, DIR/<stem>.csv; the good "
+                        "ones are written, failures summarised (exit status 2)")
     p.add_argument("--rate", default="100", metavar="HZ", help="samples per second (100)")
     p.add_argument("--plot", default=None, help="also write a plot (.png, .svg, .pdf)")
     p.add_argument("--max-time", default=None, metavar="SECONDS",
                    help="stop the solver after this wall time (Ipopt's max_wall_time)")
+    g = p.add_argument_group("many problems (with --out-dir; see docs/distributed.md)")
+    g.add_argument("--format", default=None, help="csv or json (csv)")
+    g.add_argument("--workers", default=None, metavar="N",
+                   help="local worker processes (default: one per core)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a Dask scheduler, tcp://host:8786 or tls://host:8786")
+    g.add_argument("--tls-ca-file", default=None, metavar="PEM", help="CA for tls://")
+    g.add_argument("--tls-cert", default=None, metavar="PEM", help="client certificate")
+    g.add_argument("--tls-key", default=None, metavar="PEM", help="client key")
     p.set_defaults(func=_cmd_plan)
     p = sub.add_parser("figures", help="write the paper's Fig. 2 and Fig. 3")
     p.add_argument("--out", required=True, help="output folder")
