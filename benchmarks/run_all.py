@@ -14,6 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+import bench_batch  # noqa: E402
 import bench_closed_form  # noqa: E402
 import bench_nlp  # noqa: E402
 import bench_smoothness  # noqa: E402
@@ -61,6 +62,7 @@ def main(argv=None):
     cf = bench_closed_form.run(a.quick)
     nlp = bench_nlp.run(a.quick)
     sm = bench_smoothness.run(a.quick)
+    bt = bench_batch.run(a.quick)
     total = time.perf_counter() - t0
     parts = [
         "# Benchmarks", "",
@@ -73,6 +75,7 @@ def main(argv=None):
         bench_closed_form.markdown(cf), "", _scaling_plot(cf, figdir), "",
         bench_nlp.markdown(nlp), "",
         bench_smoothness.markdown(sm, figdir), "",
+        bench_batch.markdown(bt), "",
     ]
     text = "\n".join(parts)
     out.write_text(text)

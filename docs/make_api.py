@@ -12,8 +12,8 @@ from pathlib import Path
 ITEMS = [
     ("jerkocp", ["ClampedCubicSpline", "minimize_jerk", "minimize_jerk_dense", "JerkPlanner",
                  "Limits", "JerkProblem", "TimeJerkProblem", "time_optimal",
-                 "TimeOptimalProblem", "Solution", "inverse_dynamics",
-                 "JerkOCPError", "InfeasibleError", "SolverError"]),
+                 "TimeOptimalProblem", "Solution", "solve_many", "inverse_dynamics",
+                 "JerkOCPError", "InfeasibleError", "SolverError", "BatchError"]),
     ("jerkocp.laws", ["trigonometric", "cubic", "quintic", "minimum_jerk"]),
     ("jerkocp.robots", ["appendix_a", "load", "urdf_path", "example_robot_data_dir"]),
     ("jerkocp.paper", ["table1", "format_table1", "methods", "nelder_mead", "fig2_data",

@@ -455,7 +455,9 @@ def solve_many(problems, *, executor=None, errors="raise", progress=False, **sol
     list
         ``Solution`` (or, with ``errors="return"``, exception) per problem, in the order
         given; each the same to the bit as ``problem.solve(**solve_options)`` in this
-        process.
+        process (except with ``solver="qpoases"``, which hot-starts from the last QP its
+        built solver solved, so that its last bits depend on what ran before, in one
+        process as in a batch).
 
     Raises
     ------
