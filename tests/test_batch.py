@@ -4,6 +4,7 @@ many-file mode."""
 
 import contextlib
 import io as _io
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -120,7 +121,8 @@ def test_thread_pool_and_process_pool_mixed_batch():
     assert isinstance(ref[1], jk.InfeasibleError) and ref[1].min_duration > 1.0
     with ThreadPoolExecutor(2) as pool:
         got = jk.solve_many(probs, executor=pool, errors="return")
-    with ProcessPoolExecutor(2) as pool:  # an executor of the caller's, not shut down
+    # an executor of the caller's (not shut down by solve_many), started without fork
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         got2 = within(120, jk.solve_many, probs, executor=pool, errors="return")
         assert pool.submit(abs, -1).result() == 1
     for g in (got, got2):

@@ -20,6 +20,7 @@ def test_run_all_quick(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     text = out.read_text()
     for heading in ("Closed form: scaling", "Per-call planning", "Batch throughput",
-                    "The NLP", "QP plugins", "Torque-limited", "Smoothness"):
+                    "The NLP", "QP plugins", "Torque-limited", "Smoothness",
+                    "Many problems"):
         assert heading in text
     assert (tmp_path / "figures" / "scaling.png").stat().st_size > 5000
