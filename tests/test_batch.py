@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 
@@ -85,9 +86,22 @@ def serial(problems):
 def within(seconds, fn, *args, **kwargs):
     """``fn(*args)`` in a thread, failing the test if it takes longer than ``seconds``
     (a hung batch must fail, not block the suite)."""
-    with ThreadPoolExecutor(1) as guard:
-        fut = guard.submit(fn, *args, **kwargs)
-        return fut.result(timeout=seconds)
+    box = {}
+
+    def target():
+        try:
+            box["value"] = fn(*args, **kwargs)
+        except BaseException as exc:  # noqa: BLE001 - handed to the test's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=target, daemon=True)  # a hung one cannot block exit
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        pytest.fail(f"{getattr(fn, '__name__', fn)} still running after {seconds} s")
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
 
 
 class KillsItsWorker(jk.JerkProblem):
