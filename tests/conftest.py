@@ -30,8 +30,12 @@ def assert_c2(s, rtol=1e-9):
     c = s.c
     h = np.diff(s.x).reshape((-1,) + (1,) * (c.ndim - 2))
     for nu in range(3):
-        right = sum(c[3 - j][:-1] * h[:-1] ** (j - nu) * np.prod(range(j - nu + 1, j + 1))
-                    for j in range(nu, 4))
+        terms = [c[3 - j][:-1] * h[:-1] ** (j - nu) * np.prod(range(j - nu + 1, j + 1))
+                 for j in range(nu, 4)]
+        right = sum(terms)
         left = c[3 - nu][1:] * np.prod(range(1, nu + 1))
-        scale = 1.0 + np.abs(left).max(initial=0.0)
+        # the rounding scale: the largest term summed (a derivative that is ~0 at a
+        # node is the difference of terms as large as the motion's)
+        scale = 1.0 + max(np.abs(left).max(initial=0.0),
+                          max(np.abs(x).max(initial=0.0) for x in terms))
         np.testing.assert_allclose(right, left, rtol=0, atol=rtol * scale)

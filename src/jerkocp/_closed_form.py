@@ -166,6 +166,8 @@ class _Projection:
         representers' interval means weighted by ``sqrt(hn)``, through ``B^T = Q R``
         (the condition number of ``B``, not of its Gram matrix). A free ``alpha_1`` is
         the weighted least-squares fit of the conditions."""
+        if self.hn.size < self.M.shape[0]:  # fewer intervals than conditions: no QR
+            return a1n, None, np.full_like(r, np.inf)
         w = np.sqrt(self.hn)
         Bt = (self.M * w).T  # (n-1, m)
         Q, R = np.linalg.qr(Bt)
