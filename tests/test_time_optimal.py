@@ -1,0 +1,180 @@
+"""time_optimal: the shortest motion through waypoints that meets the limits in
+continuous time, and its slack; checked with independent oracles (the returned
+spline's coefficients, pinocchio.rnea on dense samples)."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import jerkocp as jk
+from jerkocp import InfeasibleError, Limits
+
+from conftest import assert_c2
+
+WP = np.array([[0.0, 0.0], [0.6, -0.4], [1.1, 0.3], [0.7, 0.9]])
+LIM = Limits(max_velocity=[1.0, 1.2], max_acceleration=3.0, max_jerk=20.0)
+
+
+def peaks(traj):
+    """Exact peaks of |v|, |a|, |j| of a piecewise cubic from its coefficients."""
+    c = traj.c if traj.c.ndim == 3 else traj.c[..., None]
+    h = np.diff(traj.x)[:, None]
+    v_nodes = np.r_[c[2], (3 * c[0] * h**2 + 2 * c[1] * h + c[2])[-1:]]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = -c[1] / (3 * c[0])
+    inside = np.isfinite(tau) & (tau > 0) & (tau < h)
+    tau = np.where(inside, tau, 0.0)
+    v_in = np.where(inside, 3 * c[0] * tau**2 + 2 * c[1] * tau + c[2], 0.0)
+    a = np.r_[2 * c[1], (6 * c[0] * h + 2 * c[1])[-1:]]
+    return (np.maximum(np.abs(v_nodes).max(0), np.abs(v_in).max(0)), np.abs(a).max(0),
+            np.abs(6 * c[0]).max(0))
+
+
+def assert_limits(traj, lim, m):
+    lim = lim.resolve(m)
+    v, a, j = peaks(traj)
+    tol = 1 + 1e-6
+    assert np.all(v <= lim.max_velocity * tol)
+    assert np.all(a <= lim.max_acceleration * tol)
+    assert np.all(j <= lim.max_jerk * tol)
+
+
+@pytest.mark.parametrize("dq, jmax", [(1.0, 4.0), (0.3, 50.0), (-2.0, 7.0)])
+def test_bang_bang_jerk_profile_is_exact(dq, jmax):
+    # +j, -j, -j, +j on four equal intervals: dq = j T^3 / 32
+    sol = jk.time_optimal([0.0, dq], limits=Limits(max_jerk=jmax), subdivisions=4)
+    T = (32 * abs(dq) / jmax) ** (1 / 3)
+    assert sol.duration == pytest.approx(T, rel=1e-6)
+    np.testing.assert_allclose(np.abs(sol.trajectory.jerks), jmax, rtol=1e-5)
+    assert sol.objective == pytest.approx(sol.duration, rel=1e-9)
+
+
+def test_waypoints_ends_and_limits():
+    sol = jk.time_optimal(WP, limits=LIM)
+    traj = sol.trajectory
+    assert sol.waypoint_times.shape == (4,)
+    assert sol.waypoint_times[0] == 0.0 and sol.waypoint_times[-1] == sol.duration
+    np.testing.assert_allclose(traj(sol.waypoint_times), WP, atol=1e-8)
+    for nu in (1, 2):  # at rest, zero acceleration at both ends
+        np.testing.assert_allclose(traj([0.0, sol.duration], nu), 0.0, atol=1e-8)
+    assert_limits(traj, LIM, 2)
+    assert_c2(traj, rtol=1e-7)
+    assert max(sol.check.ratios[k] for k in ("velocity", "acceleration", "jerk")) > 1 - 1e-6
+
+
+def test_a_moving_start_and_a_free_end_acceleration():
+    v0, a0 = [0.5, -0.3], [1.0, 0.5]
+    sol = jk.time_optimal(WP, limits=LIM, v_start=v0, a_start=a0, a_end=None)
+    traj = sol.trajectory
+    np.testing.assert_allclose(traj(0.0, 1), v0, atol=1e-8)
+    np.testing.assert_allclose(traj(0.0, 2), a0, atol=1e-7)
+    np.testing.assert_allclose(traj(sol.duration, 1), 0.0, atol=1e-8)
+    assert np.any(np.abs(traj(sol.duration, 2)) > 1e-3)  # free: not pinned to zero
+    assert_limits(traj, LIM, 2)
+
+
+def test_slack_trades_duration_for_smoothness():
+    fastest = jk.time_optimal(WP, limits=LIM)
+    smooth = jk.time_optimal(WP, limits=LIM, slack=0.05)
+    assert fastest.duration < smooth.duration <= fastest.duration * 1.05 * (1 + 1e-6)
+    assert smooth.jerk_cost.sum() < 0.7 * fastest.jerk_cost.sum()
+    assert_limits(smooth.trajectory, LIM, 2)
+    np.testing.assert_allclose(smooth.trajectory(smooth.waypoint_times), WP, atol=1e-8)
+
+
+def test_ur5_torque_limits_hold_between_samples():
+    ur5 = jk.robots.load("ur5")
+    wp = np.array([[0.0, -1.2, 1.0, -0.5, 0.3, 0.0], [0.8, -0.8, 0.6, -1.0, -0.2, 0.5],
+                   [1.5, -0.4, 0.2, -1.5, -0.8, 1.0]])
+    lim = Limits.from_model(ur5, max_acceleration=6.0, max_jerk=60.0,
+                            max_torque=[150.0, 60.0, 40.0, 28.0, 28.0, 28.0])
+    sol = jk.time_optimal(wp, limits=lim, robot=ur5)
+    traj = sol.trajectory
+    ts = np.unique(np.r_[np.linspace(0, sol.duration, 6001), traj.x])
+    data = ur5.createData()
+    tau = np.array([pin.rnea(ur5, data, traj(t), traj(t, 1), traj(t, 2)) for t in ts])
+    assert np.all(np.abs(tau) <= lim.max_torque * (1 + 1e-6))
+    np.testing.assert_allclose(sol.torque(ts[::300]), tau[::300], rtol=1e-9, atol=1e-9)
+    assert np.abs(tau).max(0)[1:3].max() / 60.0 > 0.5  # the torque limits matter
+    np.testing.assert_allclose(traj(sol.waypoint_times), wp, atol=1e-8)
+
+
+@pytest.mark.parametrize("kwargs, exc, match", [
+    (dict(waypoints=[0.0]), ValueError, "`waypoints` must have shape"),
+    (dict(waypoints=[0.0, np.nan]), ValueError, "`waypoints` must contain only finite"),
+    (dict(limits=Limits(max_velocity=1.0, max_position=1.0)), InfeasibleError,
+     "`waypoints\\[2\\]` lies outside the position limits"),
+    (dict(v_start=[2.0, 0.0]), InfeasibleError, "`v_start` exceeds `max_velocity`"),
+    (dict(a_start=[5.0, 0.0]), InfeasibleError, "`a_start` exceeds `max_acceleration`"),
+    (dict(slack=-0.1), ValueError, "`slack` must be a finite number >= 0"),
+    (dict(slack=np.inf), ValueError, "`slack`"),
+    (dict(limits=None), TypeError, "`limits` is required"),
+    (dict(limits=Limits(min_position=-5.0)), ValueError, "must bound velocity"),
+    (dict(subdivisions=0), ValueError, "`subdivisions` must be an integer >= 1"),
+    (dict(limits=Limits(max_torque=5.0)), ValueError, "needs a `robot`"),
+])
+def test_bad_input_is_refused_before_solving(kwargs, exc, match, monkeypatch):
+    import jerkocp.ocp.solve as solve
+
+    def never(*a, **k):
+        raise AssertionError("a solver ran")
+
+    monkeypatch.setattr(solve, "raise_for_status", never)
+    args = dict(waypoints=WP, limits=LIM)
+    args.update(kwargs)
+    with pytest.raises(exc, match=match):
+        jk.time_optimal(**args)
+
+
+def test_time_jerk_problem_with_subdivisions_and_end_accelerations():
+    sol = jk.TimeJerkProblem(WP, time_weight=5.0, limits=LIM, subdivisions=3,
+                             a_start=0.0, a_end=[0.2, -0.1]).solve()
+    traj = sol.trajectory
+    assert traj.x.size == 3 * 3 + 1 and sol.waypoint_times.size == 4
+    np.testing.assert_allclose(traj(sol.waypoint_times), WP, atol=1e-8)
+    np.testing.assert_allclose(traj(0.0, 2), 0.0, atol=1e-8)
+    np.testing.assert_allclose(traj(sol.duration, 2), [0.2, -0.1], atol=1e-7)
+    assert_limits(traj, LIM, 2)
+    # the objective is what it says
+    assert sol.objective == pytest.approx(5.0 * sol.duration + sol.jerk_cost.sum(), rel=1e-7)
+
+
+def test_no_hidden_cap_on_a_free_duration():
+    # k_T T + J_1 / T^5 (rest to rest, free end accelerations: J scales exactly as T^-5)
+    t = np.linspace(0.0, 0.1, 21)
+    J1 = jk.minimize_jerk(np.linspace(0.0, 1.0, 21), 0.0, 1.0).jerk_cost
+    for kT in (1e-9, 1e3):
+        sol = jk.JerkProblem(t, 0.0, 1.0, time_weight=kT).solve()
+        assert sol.duration == pytest.approx((5 * J1 / kT) ** (1 / 6), rel=1e-6)
+    # a waypoint problem likewise: T = (5 J_1 / k_T)^(1/6) with J_1 = 144 dq^2 (cubic law)
+    sol = jk.TimeJerkProblem([0.0, 1.0], time_weight=1e-9).solve()
+    assert sol.duration == pytest.approx((5 * 144 / 1e-9) ** (1 / 6), rel=1e-6)
+
+
+def test_min_duration_is_tight_from_both_sides():
+    t = np.linspace(0.0, 2.0, 51)
+    lim = Limits(max_velocity=0.4, max_acceleration=0.5, max_jerk=2.0)
+    with pytest.raises(InfeasibleError, match="needs at least|need at least") as info:
+        jk.JerkProblem(t, 0.0, 1.0, limits=lim).solve()
+    T = info.value.min_duration
+    assert T > 2.0 and f"{T:.6g} s (the grid spans 2 s)" in str(info.value)
+    jk.JerkProblem(t * T / 2 * (1 + 1e-4), 0.0, 1.0, limits=lim).solve()
+    with pytest.raises(InfeasibleError) as shorter:
+        jk.JerkProblem(t * T / 2 * (1 - 1e-4), 0.0, 1.0, limits=lim).solve()
+    assert shorter.value.min_duration == pytest.approx(T, rel=1e-6)
+    # a duration that is long enough gives no min_duration: the limits are the reason
+    # arriving at the upper position limit while moving back down: never feasible
+    with pytest.raises(InfeasibleError, match="whatever the duration") as info:
+        jk.JerkProblem(t, 0.0, 1.0, v_end=-0.5,
+                       limits=Limits(max_velocity=1.0, max_position=1.0)).solve()
+    assert info.value.min_duration is None
+
+
+def test_min_duration_of_a_feasible_grid():
+    t = np.linspace(0.0, 5.0, 31)
+    lim = Limits(max_velocity=0.4, max_acceleration=0.5)
+    prob = jk.JerkProblem(t, 0.0, 1.0, limits=lim)
+    T = prob.min_duration()
+    assert 2.5 < T < 5.0  # at least dq / v_max
+    sol = jk.JerkProblem(t * T / 5.0 * (1 + 1e-4), 0.0, 1.0, limits=lim).solve()
+    assert sol.check.ratios["velocity"] > 0.999 or sol.check.ratios["acceleration"] > 0.999
