@@ -563,6 +563,11 @@ class JerkProblem(Formulation):
         settings = settings.replace(
             torque_samples=max(settings.torque_samples, default.torque_samples),
             max_refinements=max(settings.max_refinements, default.max_refinements))
+        # with torque limits, an answer to a question the caller did not ask is capped:
+        # when no duration will do, Ipopt spends tens of seconds in its restoration phase
+        # (then the problem's own verdict stands, without min_duration)
+        if any(k.needs_robot for k in self.kinds):
+            spec = spec.with_defaults(max_iter=MIN_DURATION_ITERATIONS)
         try:
             T_min = MinDuration(self).solve(spec, settings)
         except InfeasibleError as exc:
@@ -578,6 +583,11 @@ class JerkProblem(Formulation):
                 f"{why}the limits need at least {T_min:.6g} s (the grid spans {T:.6g} s)",
                 status=None if cause is None else cause.status,
                 min_duration=T_min) from None
+
+
+#: the iteration cap of the minimum-time solve behind an infeasible fixed duration with
+#: torque limits
+MIN_DURATION_ITERATIONS = 150
 
 
 class MinDuration(JerkProblem):
