@@ -241,3 +241,44 @@ def test_plan_with_a_free_duration_samples_the_solved_duration(tmp_path):
     traj, sol = _plan_of(prob)
     assert back["t"][-1] == traj.x[-1] != 2.0
     np.testing.assert_array_equal(back["q"][:, 0], traj(back["t"]))
+
+
+def test_plan_through_waypoints_as_fast_as_the_limits_allow(tmp_path):
+    """`waypoints:` without a duration: time_optimal, written and read back; the
+    waypoints are passed at the solution's waypoint_times, the limits hold."""
+    prob = tmp_path / "p.yaml"
+    prob.write_text("waypoints: [[0, 0], [0.5, 0.3], [1.2, -0.2], [1.0, 0.5]]\n"
+                    "limits: {max_velocity: 1.0, max_acceleration: 5.0, max_jerk: 50.0}\n"
+                    "subdivisions: 3\n")
+    code, err = main_("plan", prob, "--out", tmp_path / "o.csv", "--rate", "200")
+    assert code == 0, err
+    traj, sol = _plan_of(prob)
+    fastest = jk.time_optimal([[0, 0], [0.5, 0.3], [1.2, -0.2], [1.0, 0.5]],
+                              limits=jk.Limits(max_velocity=1.0, max_acceleration=5.0,
+                                               max_jerk=50.0), subdivisions=3)
+    assert sol.duration == fastest.duration and traj.x.size == 10
+    back = io.read_csv(tmp_path / "o.csv")
+    np.testing.assert_array_equal(back["q"], traj(back["t"]))
+    assert back["t"][-1] == pytest.approx(sol.duration)
+    np.testing.assert_allclose(traj(sol.waypoint_times),
+                               [[0, 0], [0.5, 0.3], [1.2, -0.2], [1.0, 0.5]], atol=1e-8)
+    assert np.abs(traj(np.linspace(0, sol.duration, 4001), 2)).max() <= 5.0 * (1 + 1e-6)
+    # slack: slower by at most that fraction, smoother
+    prob.write_text(prob.read_text() + "slack: 0.05\n")
+    code, err = main_("plan", prob, "--out", tmp_path / "s.csv")
+    assert code == 0, err
+    _, slow = _plan_of(prob)
+    assert sol.duration < slow.duration <= sol.duration * 1.05 * (1 + 1e-6)  # RTOL
+    assert slow.jerk_cost.sum() < sol.jerk_cost.sum()
+
+
+def test_plan_through_waypoints_with_a_time_weight(tmp_path):
+    prob = tmp_path / "p.yaml"
+    prob.write_text("waypoints: [0, 0.5, 1.2, 1.0]\ntime_weight: 2.0\n"
+                    "limits: {max_velocity: 0.5}\n")
+    code, err = main_("plan", prob, "--out", tmp_path / "o.json")
+    assert code == 0, err
+    _, sol = _plan_of(prob)
+    ref = jk.TimeJerkProblem([0, 0.5, 1.2, 1.0], time_weight=2.0,
+                             limits=jk.Limits(max_velocity=0.5)).solve()
+    np.testing.assert_array_equal(sol.times, ref.times)

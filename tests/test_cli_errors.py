@@ -276,6 +276,30 @@ CASES = [
          r"no plan: the limits need at least 3.618\d* s \(the grid spans 2 s\)",
          prob("times: [0, 0.5, 1, 1.5, 2]\nq_start: 0.2\nq_end: 0.8\n"
               "limits: {max_velocity: 0.31, max_acceleration: 0.2}\n")),
+    # --- paths through waypoints ------------------------------------------------------
+    Case("waypoints-ragged", plan(), r"field `waypoints`: every waypoint must have the same",
+         prob("waypoints: [[0, 0], [1]]\nlimits: {max_velocity: 1}\n")),
+    Case("waypoints-with-times", plan(), r"field `times` does not go with `waypoints`",
+         prob("waypoints: [0, 1]\ntimes: [0, 1]\nlimits: {max_velocity: 1}\n")),
+    Case("waypoints-without-limits", plan(), r"missing field `limits`: a path through",
+         prob("waypoints: [0, 1]\n")),
+    Case("waypoints-negative-slack", plan(), r"field `slack` must be a number >= 0$",
+         prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nslack: -1\n")),
+    Case("waypoints-slack-and-time-weight", plan(), r"either `slack` .* or `time_weight`",
+         prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nslack: 0.1\n"
+              "time_weight: 1\n")),
+    Case("waypoints-zero-subdivisions", plan(), r"field `subdivisions` must be a whole "
+                                                r"number from 1 to 64, got 0$",
+         prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nsubdivisions: 0\n")),
+    Case("slack-without-waypoints", plan(), r"field `slack` needs `waypoints`$",
+         prob(FREE + "slack: 0.1\n")),
+    Case("waypoints-qp-solver", plan(), r"field `solver`: a path through waypoints is timed "
+                                        r"by ipopt, got 'highs'$",
+         prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nsolver: highs\n")),
+    Case("waypoints-not-a-list", plan(), r"field `waypoints` must be a list of at least two",
+         prob("waypoints: 3\nlimits: {max_velocity: 1}\n")),
+    Case("waypoints-robot-joints", plan(), r"`robot` has 6 joints but `waypoints` has 2",
+         prob("waypoints: [[0, 0], [0.5, 0.3]]\nrobot: ur5\nlimits: {max_velocity: 1}\n")),
     Case("robot-unknown", plan(), r"field `robot`: unknown robot .*kuka",
          prob(FREE + "robot: kuka\n")),
     Case("robot-a-number", plan(), r"field `robot` must be a robot name or a URDF path$",

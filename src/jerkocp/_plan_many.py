@@ -160,7 +160,7 @@ def run(args) -> int:
     from . import io
     from ._atomic import OutputSet
     from .batch import BatchError, solve_many
-    from .ocp.problem import JerkProblem
+    from .problem_file import build_problem
 
     cli = _cli()
     CommandError = cli.CommandError
@@ -191,12 +191,12 @@ def run(args) -> int:
                     failures[i] = f"{pf.path}: {exc}"
                 continue
             try:
-                prob = JerkProblem(kw.pop("times"), kw.pop("q_start"), kw.pop("q_end"),
-                                   kw.pop("v_start", 0.0), kw.pop("v_end", 0.0), **kw)
+                prob = build_problem(kw)
             except (ValueError, TypeError) as exc:
                 failures[i] = f"{pf.path}: {exc}"
                 continue
-            members.append((prob, {"solver": pf.solver, **options}))
+            members.append((prob, options if "waypoints" in kw
+                            else {"solver": pf.solver, **options}))
             owners.append(i)
         results = []
         if members:

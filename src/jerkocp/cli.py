@@ -158,17 +158,23 @@ def _check_memory(pf, opts):
     from . import _budget, io
 
     m, robot = pf.n_dof, pf.kwargs.get("robot")
-    times = pf.kwargs["times"]
+    times = pf.kwargs.get("times")  # None: a path through waypoints, timed by the solver
+    if times is None:
+        wp = pf.kwargs["waypoints"]
+        n_nodes = (len(wp) - 1) * pf.kwargs.get("subdivisions", 4) + 1
+    else:
+        n_nodes = times.size
     try:
-        if pf.kwargs.get("time_weight") is None:  # else the duration is the solver's
+        if times is not None and pf.kwargs.get("time_weight") is None:
+            # else the duration is the solver's: checked when it is known (_write)
             io.check_samples(times[-1] - times[0], opts.rate,
                              1 + (5 if robot is not None else 4) * m, opts.fmt[1:],
                              "--rate")
         if opts.plot is not None:
             panels = (5 if robot is not None else 4) * m
-            points = (20 * (times.size - 1) + 1) * panels
+            points = (20 * (n_nodes - 1) + 1) * panels
             _budget.check(points, 1, "plot point",
-                          f"`--plot` of {times.size} nodes in {panels} panels draws "
+                          f"`--plot` of {n_nodes} nodes in {panels} panels draws "
                           f"{points} points")
     except ValueError as exc:
         raise CommandError(str(exc)) from None

@@ -16,6 +16,22 @@ Problem files use the names of the Python API::
     solver: ipopt                  # optional (or a QP plugin: osqp, qpoases, ...)
     solver_options: {max_wall_time: 5, tol: 1e-9}   # passed to JerkProblem.solve
 
+A path through waypoints has ``waypoints`` (rows: waypoints, columns: joints) in place
+of the grid and of ``q_start``/``q_end``/``via``, and ``limits``::
+
+    waypoints: [[0, 0], [0.5, 0.3], [1.2, -0.2]]
+    limits: {max_velocity: 1.0, max_acceleration: 5.0, max_jerk: 50.0}
+    slack: 0.01                    # optional: 1 % slower than the fastest, smoothest within
+    subdivisions: 4                # optional: intervals between two waypoints
+    time_weight: 2.0               # optional: min k_T T + J instead of the fastest motion
+
+Without ``time_weight`` it is timed by :func:`jerkocp.time_optimal` (the shortest motion
+that meets the limits, then the smoothest within ``slack``); with it by
+:class:`jerkocp.TimeJerkProblem`. ``v_start``, ``v_end``, ``a_start``, ``a_end``,
+``robot``, ``joints`` and ``solver_options`` work as for a grid; an absent ``a_start`` or
+``a_end`` takes the API's default (``time_optimal``: 0, zero acceleration at the ends;
+``TimeJerkProblem``: free), ``null`` frees it.
+
 YAML is read with the YAML 1.2 core schema: ``1e-2`` and ``1e3`` are numbers (PyYAML's
 YAML 1.1 default reads them as strings), ``yes``/``no``/``on``/``off`` are strings,
 ``010`` is ten. A key given twice is an error in YAML and JSON alike. Numbers must be
@@ -46,11 +62,14 @@ import numpy as np
 from . import _budget
 
 __all__ = ["ProblemError", "ProblemFile", "read_problem", "load_problem", "solve_problem",
-           "needs_nlp", "PROBLEM_FIELDS"]
+           "build_problem", "needs_nlp", "PROBLEM_FIELDS"]
 
 PROBLEM_FIELDS = ("times", "duration", "step", "q_start", "q_end", "v_start", "v_end",
                   "a_start", "a_end", "via", "limits", "robot", "joints", "weights",
-                  "time_weight", "solver", "solver_options")
+                  "time_weight", "solver", "solver_options", "waypoints", "slack",
+                  "subdivisions")
+#: the fields a path through waypoints does not take (its grid is the solver's)
+_GRID_ONLY = ("times", "duration", "step", "q_start", "q_end", "via", "weights")
 _LIMIT_FIELDS = ("max_velocity", "max_acceleration", "max_jerk", "max_torque",
                  "min_position", "max_position")
 #: keywords of JerkProblem.solve that have their own field (or none)
@@ -82,7 +101,7 @@ class ProblemFile:
     """
 
     path: Path
-    kwargs: dict
+    kwargs: dict  # of JerkProblem, or (with "waypoints") of time_optimal / TimeJerkProblem
     solver: str = "ipopt"
     solver_options: dict = field(default_factory=dict)
     joint_names: list | None = None
@@ -320,6 +339,8 @@ def _grid(doc):
 def _check_grid_memory(grid, n_dof, nlp):
     if grid[0] == "times":
         nodes, what = grid[1].size, f"field `times` has {grid[1].size} nodes"
+    elif grid[0] == "waypoints":
+        nodes, what = grid[1], f"field `waypoints` with its subdivisions makes {grid[1]} nodes"
     else:
         nodes = grid[3] + 1
         what = (f"fields `duration` {grid[1]:g} s and `step` {grid[2]:g} s give "
@@ -466,8 +487,48 @@ def needs_nlp(kwargs, solver_options=None) -> bool:
     """True when a loaded problem needs :class:`jerkocp.JerkProblem` (limits, a robot,
     weights, a free duration, or solver options to honour); else the closed form
     :func:`jerkocp.minimize_jerk` plans it exactly."""
-    return bool(solver_options) or any(
+    return "waypoints" in kwargs or bool(solver_options) or any(
         kwargs.get(k) is not None for k in ("limits", "robot", "time_weight", "weights"))
+
+
+def _waypoints(doc):
+    """``(waypoints (n, m) or (n,), kwargs)`` of a path through waypoints."""
+    given = [k for k in _GRID_ONLY if k in doc]
+    if given:
+        raise ProblemError(f"field `{given[0]}` does not go with `waypoints` (the grid and "
+                           "the ends of a path through waypoints are its waypoints)")
+    wp = doc["waypoints"]
+    if not isinstance(wp, list) or len(wp) < 2:
+        raise ProblemError(f"field `waypoints` must be a list of at least two waypoints, "
+                           f"got {_kind(wp)}")
+    rows = []
+    for k, row in enumerate(wp):
+        if _is_number(row):
+            rows.append([_float(row, f"waypoints[{k}]")])
+        elif isinstance(row, list) and row and all(_is_number(x) for x in row):
+            rows.append([_float(x, f"waypoints[{k}][{j}]") for j, x in enumerate(row)])
+        else:
+            raise ProblemError(f"field `waypoints[{k}]` must be a number or a list of "
+                               f"numbers, got {_kind(row)}")
+    if len({len(r) for r in rows}) != 1:
+        raise ProblemError("field `waypoints`: every waypoint must have the same number "
+                           "of joints")
+    arr = np.array(rows)
+    kw = {"waypoints": arr if arr.shape[1] > 1 else arr[:, 0]}
+    if doc.get("slack") is not None:
+        if doc.get("time_weight") is not None:
+            raise ProblemError("give either `slack` (the fastest motion, then the "
+                               "smoothest within it) or `time_weight`, not both")
+        if not _is_number(doc["slack"]) or not _float(doc["slack"], "slack") >= 0:
+            raise ProblemError("field `slack` must be a number >= 0")
+        kw["slack"] = _float(doc["slack"], "slack")
+    if doc.get("subdivisions") is not None:
+        sub = doc["subdivisions"]
+        if isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= 64:
+            raise ProblemError(f"field `subdivisions` must be a whole number from 1 to 64, "
+                               f"got {_short(sub)}")
+        kw["subdivisions"] = sub
+    return kw
 
 
 def read_problem(path) -> ProblemFile:
@@ -489,14 +550,25 @@ def read_problem(path) -> ProblemFile:
     """
     doc = _read(path)
     _check_names(doc, PROBLEM_FIELDS, "")
-    grid = _grid(doc)
-    kw = {"q_start": _number_or_list(doc, "q_start", required=True, allow_null=False),
-          "q_end": _number_or_list(doc, "q_end", required=True, allow_null=False)}
+    path_mode = "waypoints" in doc
+    if path_mode:
+        kw = _waypoints(doc)
+        if doc.get("limits") is None and doc.get("time_weight") is None:
+            raise ProblemError("missing field `limits`: a path through waypoints is timed "
+                               "as fast as the limits allow (or give `time_weight`)")
+    else:
+        for name in ("slack", "subdivisions"):
+            if name in doc:
+                raise ProblemError(f"field `{name}` needs `waypoints`")
+        grid = _grid(doc)
+        kw = {"q_start": _number_or_list(doc, "q_start", required=True, allow_null=False),
+              "q_end": _number_or_list(doc, "q_end", required=True, allow_null=False)}
     for name in ("v_start", "v_end"):
         val = _number_or_list(doc, name)
         kw[name] = 0.0 if val is None else val
     for name in ("a_start", "a_end"):
-        kw[name] = _number_or_list(doc, name)
+        if not path_mode or name in doc:  # a path keeps the API's defaults when absent
+            kw[name] = _number_or_list(doc, name)
     if doc.get("via") is not None:
         kw["via"] = _via(doc)
     if doc.get("limits") is not None:
@@ -519,6 +591,14 @@ def read_problem(path) -> ProblemFile:
     n_dof = _n_dof(kw, robot)
     names = _joints(doc, robot, n_dof) if doc.get("joints") is not None else (
         model_joint_names(robot) if robot is not None else None)
+    if path_mode:
+        if solver.lower() != "ipopt":
+            raise ProblemError(f"field `solver`: a path through waypoints is timed by "
+                               f"ipopt, got {solver!r}")
+        wp = kw["waypoints"]
+        nodes = (wp.shape[0] - 1) * kw.get("subdivisions", 4) + 1
+        _check_grid_memory(("waypoints", nodes), n_dof, True)
+        return ProblemFile(Path(path), kw, solver, options, names, n_dof)
     _check_grid_memory(grid, n_dof, needs_nlp(kw, options))
     times = grid[1] if grid[0] == "times" else np.linspace(0.0, grid[1],
                                                            int(round(grid[3])) + 1)
@@ -541,7 +621,6 @@ def solve_problem(kwargs, solver="ipopt", solver_options=None):
     :func:`needs_nlp`), else :class:`jerkocp.JerkProblem` solved by ``solver`` with
     ``solver_options``. Returns ``(trajectory, solution or None)``."""
     from ._closed_form import minimize_jerk
-    from .ocp.problem import JerkProblem
 
     kw = dict(kwargs)
     if not needs_nlp(kw, solver_options):
@@ -550,8 +629,29 @@ def solve_problem(kwargs, solver="ipopt", solver_options=None):
                              kw.pop("a_start", None), kw.pop("a_end", None),
                              via=kw.pop("via", None))
         return traj, None
+    prob = build_problem(kw)
+    options = dict(solver_options or {})
+    sol = prob.solve(**options) if "waypoints" in kw else prob.solve(solver=solver, **options)
+    return sol.trajectory, sol
+
+
+def build_problem(kwargs):
+    """The problem object of loaded ``kwargs`` that need a solver: a
+    :class:`jerkocp.JerkProblem`, or for a path through waypoints a
+    :class:`jerkocp.TimeOptimalProblem` (``time_weight`` absent) or
+    :class:`jerkocp.TimeJerkProblem`."""
+    from .ocp.problem import JerkProblem
+    from .ocp.time_optimal import TimeOptimalProblem
+    from .ocp.time_problem import TimeJerkProblem
+
+    kw = dict(kwargs)
+    if "waypoints" in kw:
+        wp = kw.pop("waypoints")
+        ends = {k: kw.pop(k) for k in ("v_start", "v_end", "a_start", "a_end") if k in kw}
+        if kw.get("time_weight") is not None:
+            return TimeJerkProblem(wp, time_weight=kw.pop("time_weight"), **ends, **kw)
+        kw.pop("time_weight", None)
+        return TimeOptimalProblem(wp, **ends, **kw)
     times, q0, q1 = kw.pop("times"), kw.pop("q_start"), kw.pop("q_end")
     v0, v1 = kw.pop("v_start", 0.0), kw.pop("v_end", 0.0)
-    sol = JerkProblem(times, q0, q1, v0, v1, **kw).solve(solver=solver,
-                                                         **dict(solver_options or {}))
-    return sol.trajectory, sol
+    return JerkProblem(times, q0, q1, v0, v1, **kw)
