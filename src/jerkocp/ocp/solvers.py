@@ -77,9 +77,16 @@ def c_output_silenced(enabled=True):
 _IPOPT_INFEASIBLE = {"Infeasible_Problem_Detected"}
 
 
+#: the problems are solved in scaled units (time by the duration, each joint by its
+#: range), so MUMPS's own scaling of the KKT system only costs: without it and with
+#: AMD ordering Ipopt takes fewer iterations and less time per iteration (time_optimal
+#: on 101 UR5 waypoints: 30 iterations in 0.84 s against 45 in 1.82 s; the same optima)
+MUMPS_OPTIONS = {"mumps_scaling": 0, "mumps_permuting_scaling": 0, "mumps_pivot_order": 0}
+
+
 def ipopt_options(spec, qp=False):
     """Ipopt's options for a build: quiet unless ``verbose``, the caller's options last."""
-    opts = {"print_level": 5 if spec.verbose else 0, "sb": "yes"}
+    opts = {"print_level": 5 if spec.verbose else 0, "sb": "yes", **MUMPS_OPTIONS}
     if qp:
         opts.update(hessian_constant="yes", jac_c_constant="yes", jac_d_constant="yes")
     opts.update(spec.options)
