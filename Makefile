@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 export MPLBACKEND := Agg
 
-.PHONY: demo test test-fast lint bench clean
+.PHONY: demo test test-all test-fast lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -16,12 +16,18 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/jerkocp demo --out demo-output
 
+# `make test`: ruff and every test but the `slow` ones, which repeat what others cover
+# in a longer form (every bad CLI invocation as a subprocess, the whole demo, every
+# benchmark script on tiny sizes); `make test-all` runs those too.
 test: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks examples docs/make_api.py
+	$(BIN)/python -m pytest src tests -m "not slow" --durations=15
+
+test-all: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples docs/make_api.py
 	$(BIN)/python -m pytest src tests
 
-test-fast: $(STAMP)
-	$(BIN)/python -m pytest src tests -m "not slow"
+test-fast: test
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples docs/make_api.py

@@ -18,6 +18,7 @@ import bench_batch  # noqa: E402
 import bench_closed_form  # noqa: E402
 import bench_nlp  # noqa: E402
 import bench_smoothness  # noqa: E402
+import bench_waypoints  # noqa: E402
 from _common import machine, machine_md  # noqa: E402
 
 
@@ -62,6 +63,7 @@ def main(argv=None):
     cf = bench_closed_form.run(a.quick)
     nlp = bench_nlp.run(a.quick)
     sm = bench_smoothness.run(a.quick)
+    wp = bench_waypoints.run(a.quick)
     bt = bench_batch.run(a.quick)
     total = time.perf_counter() - t0
     parts = [
@@ -75,6 +77,7 @@ def main(argv=None):
         bench_closed_form.markdown(cf), "", _scaling_plot(cf, figdir), "",
         bench_nlp.markdown(nlp), "",
         bench_smoothness.markdown(sm, figdir), "",
+        bench_waypoints.markdown(wp, figdir), "",
         bench_batch.markdown(bt), "",
     ]
     text = "\n".join(parts)

@@ -21,6 +21,6 @@ def test_run_all_quick(tmp_path):
     text = out.read_text()
     for heading in ("Closed form: scaling", "Per-call planning", "Batch throughput",
                     "The NLP", "QP plugins", "Torque-limited", "Smoothness",
-                    "Many problems"):
+                    "Many problems", "Time-optimal through waypoints"):
         assert heading in text
     assert (tmp_path / "figures" / "scaling.png").stat().st_size > 5000
