@@ -82,3 +82,32 @@ def test_infeasible_end_velocity():
     with pytest.raises(jk.InfeasibleError, match="v_end"):
         TimeJerkProblem(WP, v_end=[1.0, 0.0], time_weight=1.0,
                         limits=Limits(max_velocity=0.5)).solve()
+
+
+def _random_walk(n, model, seed):
+    """The waypoint paths of benchmarks/bench_waypoints.py."""
+    rng = np.random.default_rng([seed, n])
+    lo = np.asarray(model.lowerPositionLimit) + 0.2
+    hi = np.asarray(model.upperPositionLimit) - 0.2
+    q = np.empty((n, model.nq))
+    q[0] = rng.uniform(-1.0, 1.0, model.nq) * np.minimum(1.0, hi)
+    for k in range(1, n):
+        x = q[k - 1] + rng.normal(0.0, 0.3, model.nq)
+        x = np.where(x > hi, 2 * hi - x, x)
+        q[k] = np.where(x < lo, 2 * lo - x, x)
+    return q
+
+
+@pytest.mark.parametrize("time_weight", [1.0, 1e-2, 1e3])
+def test_free_durations_are_never_reported_infeasible(time_weight):
+    """Kinematic limits on free durations can always be met by slowing down; Ipopt's
+    restoration phase used to end some of these (51 UR5 waypoints, time_weight 1 and
+    0.01) in a false Infeasible_Problem_Detected. From a first guess that meets every
+    limit the solve now starts gently and retries other barrier strategies."""
+    model = jk.robots.load("ur5")
+    wp = _random_walk(51, model, 20240611)
+    lim = jk.Limits(max_velocity=np.asarray(model.velocityLimit), max_acceleration=5.0,
+                    max_jerk=50.0)
+    sol = jk.TimeJerkProblem(wp, time_weight=time_weight, limits=lim).solve()
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)
+    assert max(sol.check.ratios[k] for k in ("velocity", "acceleration", "jerk")) <= 1 + 1e-6

@@ -165,6 +165,11 @@ class Formulation:
         inputs = self.numbers(Unbuilt(tr, user_rows), settings, sc).inputs
         return tr, user_rows, inputs
 
+    def feasible_start(self, settings):
+        """Whether the first guess is known to meet every limit and condition (then the
+        problem is feasible whatever a solver reports); False when not known."""
+        return False
+
     def scaling(self, settings):
         """The :class:`Scaling` (units) a solve with ``settings`` uses."""
         return self._scaling(settings)

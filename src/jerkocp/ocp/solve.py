@@ -15,7 +15,7 @@ import numpy as np
 
 from .._validation import as_array, as_count, as_margin
 from ..dynamics import torque_along
-from ..exceptions import SolverError
+from ..exceptions import InfeasibleError, SolverError
 from .check import RTOL, LimitCheck
 from .solvers import raise_for_status, solver_errors
 
@@ -232,7 +232,7 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
     ref = problem.initial_refinement(settings)
     x0 = None
     elapsed = built_time = 0.0
-    rounds = 0
+    rounds = retries = 0
     while True:
         t_build = time.perf_counter()
         built, lock, fresh = problem.built(spec, settings, ref)
@@ -248,7 +248,23 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         elapsed += time.perf_counter() - t0
         if interrupted():
             raise KeyboardInterrupt
-        status = raise_for_status(spec, stats)
+        try:
+            status = raise_for_status(spec, stats)
+        except InfeasibleError as exc:
+            if not problem.feasible_start(settings):
+                raise
+            # a local verdict: the first guess meets every limit, so the problem has a
+            # solution; try other barrier strategies from the same start
+            retries += 1
+            spec2 = spec.retry(retries)
+            if spec2 is None:
+                raise SolverError(
+                    "Ipopt reported the problem infeasible from every start tried, although "
+                    "its first guess meets every limit (a local verdict on a nonconvex "
+                    "problem): try other `initial_times` or solver options",
+                    status=exc.status, stats=exc.stats) from None
+            spec = spec2
+            continue
         x = np.asarray(res["x"]).ravel()
         traj = problem.decode(built, numbers, x)
         chk = problem.check(built, numbers, x, traj, settings)

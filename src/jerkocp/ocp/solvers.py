@@ -75,6 +75,15 @@ def c_output_silenced(enabled=True):
                 os.close(copy)
             os.close(devnull)
 _IPOPT_INFEASIBLE = {"Infeasible_Problem_Detected"}
+#: Ipopt's options for the retries of a problem known to be feasible that Ipopt reported
+#: infeasible (a local verdict of its restoration phase on a nonconvex problem: free
+#: durations between waypoints): a small first barrier parameter (the start is
+#: feasible, so little centring is needed), Mehrotra's adaptive rule, Ipopt's default
+#: first barrier parameter, then both; a strategy the failed solve used is skipped
+RETRIES = ({"mu_init": 1e-3}, {"mu_strategy": "adaptive"}, {"mu_init": 0.1},
+           {"mu_init": 1e-3, "mu_strategy": "adaptive"})
+#: Ipopt's defaults of the options the retries vary
+_BARRIER_DEFAULTS = {"mu_init": 0.1, "mu_strategy": "monotone"}
 
 
 #: the problems are solved in scaled units (time by the duration, each joint by its
@@ -176,6 +185,23 @@ class SolverSpec:
         return SolverSpec(self.name, self.given, self.verbose,
                           {**defaults, **{k: v for k, v in self.options.items()
                                           if k not in self.given}})
+
+    def retry(self, attempt):
+        """The spec of the ``attempt``-th retry (1, 2, ...) after Ipopt reported a problem
+        infeasible that is known to be feasible: other barrier strategies (options the
+        caller set are kept), or ``None`` when none is left."""
+        if not self.nlp:
+            return None
+
+        def barrier(opts):
+            return tuple(opts.get(k, v) for k, v in _BARRIER_DEFAULTS.items())
+
+        base = {k: v for k, v in self.options.items() if k not in _BARRIER_DEFAULTS}
+        tried = barrier(self.options)
+        ladder = [r for r in RETRIES if barrier({**base, **r, **self.given}) != tried]
+        if attempt > len(ladder):
+            return None
+        return SolverSpec(self.name, self.given, self.verbose, {**base, **ladder[attempt - 1]})
 
     def build(self, problem, is_qp):
         """An ``nlpsol`` (Ipopt) or ``qpsol`` (a QP plugin) for the problem dict."""

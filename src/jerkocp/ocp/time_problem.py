@@ -269,6 +269,24 @@ class WaypointProblem(Formulation):
     def _guess(self, settings, sc):
         return self._through(self._guess_durations())
 
+    def feasible_start(self, settings):
+        """The first guess passes every waypoint; it is a certificate of feasibility when
+        it also meets the fixed end accelerations and, on its true peaks, every limit
+        (no rows of the user's, which it does not know)."""
+        if self._user_g:
+            return False
+        s = self._guess(settings, None)
+        for name, end in (("a_start", 0), ("a_end", -1)):
+            want = self._v[name]
+            if want is not None:
+                got = s(s.x[end], 2)
+                scale = 1.0 + np.abs(want).max(initial=0.0)
+                if not np.allclose(got, want, rtol=0, atol=1e-9 * scale):
+                    return False
+        from .check import check
+
+        return not check(s, self.kinds, self.m, self._dynamics).violations()
+
     def _times(self, tr, x, sc):
         d = tr.unpack(x)[4]
         return self._t0 + sc.T0 * np.r_[0.0, np.cumsum(d)]
@@ -383,6 +401,10 @@ class TimeJerkProblem(WaypointProblem):
         """
         settings, options = split_settings(
             self._settings.replace(warm_start=warm_start, verbose=verbose), dict(options))
-        spec = SolverSpec("ipopt", options, verbose)
         self.precheck()
+        # from a first guess that meets every limit little centring is needed: a small
+        # first barrier parameter avoids Ipopt's detours into its restoration phase,
+        # which on free durations can end in a false "infeasible" (see solve_checked)
+        defaults = {"mu_init": 1e-3} if self.feasible_start(settings) else {}
+        spec = SolverSpec("ipopt", options, verbose, defaults)
         return solve_checked(self, spec, settings)
