@@ -4,8 +4,9 @@ For a robot's CasADi RNEA, three C functions of one sample instant are generated
 CasADi: the torque, its Jacobian and the Hessian of ``lambda^T tau`` with respect to the
 sample's state ``z = (q, v, a, s)`` in the transcription's scaled units (``s`` the time
 scale), with the scaling ``k = (c, r, T0)`` as a parameter. They are compiled in
-parallel with the system C compiler into one library, once per robot, CasADi version and
-compiler flags, and cached on disk (:func:`~jerkocp._native.compile.cache_dir`). This
+parallel with the system C compiler into one library, once per robot, CasADi version,
+compiler flags and platform, and cached on disk (:func:`~jerkocp._native.compile.cache_dir`);
+compiling logs one INFO line on the ``jerkocp`` logger. This
 evaluates the exact second derivatives of the RNEA about 15 times faster than CasADi's
 virtual machine; without a compiler the NLP takes the plain route (same result).
 """
@@ -15,15 +16,18 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import platform
+import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 import casadi as ca
 
-from .compile import FLAGS, cache_dir, compile_objects, compiler
+from .compile import FLAGS, build_lock, cache_dir, compile_objects, compiler
 
-__all__ = ["kernels", "kernel_functions"]
+__all__ = ["kernels", "kernel_functions", "build", "library_path", "KERNEL_FLAGS"]
 
 log = logging.getLogger("jerkocp")
 _KERNELS: dict = {}
@@ -47,42 +51,77 @@ def kernel_functions(rnea):
             ca.Function("jk_hes", [z, k, lam], [ca.densify(ca.hessian(ca.dot(lam, tau), z)[0])]))
 
 
+#: compiler flags per kernel (part of the cache key); see docs/benchmarks.md, "First
+#: use of a robot", for the compile-time / evaluation-time trade-off behind them
+KERNEL_FLAGS = {"jk_tau": FLAGS, "jk_jac": FLAGS, "jk_hes": FLAGS}
+_LAYOUT = "v4"  # the kernels' arguments and outputs: bump when kernel_functions changes
+
+
 def _digest(rnea):
-    key = rnea.serialize() + "|" + ca.__version__ + "|" + " ".join(FLAGS) + "|v3"
+    """The cache key: the dynamics (CasADi's serialization of the function, which holds
+    the model's numbers), the CasADi version, the flags, the platform and the layout."""
+    flags = ";".join(f"{k}={' '.join(v)}" for k, v in sorted(KERNEL_FLAGS.items()))
+    key = "|".join([rnea.serialize(), ca.__version__, flags, sys.platform,
+                    platform.machine(), _LAYOUT])
     return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def library_path(rnea, folder=None) -> Path:
+    """Where the compiled kernels of ``rnea`` are cached (whether or not they exist), in
+    ``folder`` or else :func:`~jerkocp._native.compile.cache_dir`."""
+    return Path(folder if folder is not None else cache_dir()) / f"rnea_{_digest(rnea)}.so"
 
 
 def kernels(rnea, label="the robot"):
     """Compiled ``(tau, jac, hes)`` for a CasADi inverse dynamics ``rnea`` (see the module
     docstring); ``None`` when no C compiler is usable."""
-    digest = _digest(rnea)
+    lib = library_path(rnea)
     with _LOCK:
-        if digest in _KERNELS:
-            return _KERNELS[digest]
-        _KERNELS[digest] = result = _load_or_build(rnea, digest, label)
-        return result
+        if lib not in _KERNELS:
+            _KERNELS[lib] = _load_or_build(rnea, lib, label)
+        return _KERNELS[lib]
 
 
-def _load_or_build(rnea, digest, label):
-    funcs = kernel_functions(rnea)
-    if funcs is None or compiler() is None:
-        return None
-    folder = cache_dir()
-    lib = folder / f"rnea_{digest}.so"
-    if not lib.exists():
-        log.info("compiling dynamics kernels for %s (first use, cached in %s)", label, folder)
+def build(rnea, label="the robot", folder=None):
+    """Compile the kernels of ``rnea`` into the cache (or ``folder``) unless they are
+    there. Returns ``(library, compiled)``: ``library`` is ``None`` when they cannot be
+    built (no compiler, an MX-only function), ``compiled`` says whether this call
+    compiled them, and then it logged one INFO line on the ``jerkocp`` logger. A second
+    process building the same kernels meanwhile waits for the first and compiles
+    nothing."""
+    lib = library_path(rnea, folder)
+    if lib.exists():
+        return lib, False
+    if compiler() is None:
+        return None, False
+    with build_lock(lib):  # another process building the same kernels: wait for it
+        if lib.exists():
+            return lib, False
+        funcs = kernel_functions(rnea)
+        if funcs is None:
+            return None, False
+        log.info("compiling dynamics kernels for %s (first use, cached in %s)", label,
+                 lib.parent)
+        t0 = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
             sources = []
             for f in funcs:  # one file each: the compiler runs on them in parallel
                 cg = ca.CodeGenerator(f"{f.name()}.c")
                 cg.add(f)
-                if f.name() == "jk_tau":
-                    cg.add(f.jacobian())  # "jac_jk_tau": CasADi's own derivative lookups
                 cg.generate(tmp + os.sep)
                 sources.append(Path(tmp) / f"{f.name()}.c")
-            if not compile_objects(sources, lib):
-                return None
+            t1 = time.perf_counter()
+            ok = compile_objects(sources, lib, [KERNEL_FLAGS[f.name()] for f in funcs])
+        log.debug("dynamics kernels for %s: C generated in %.2f s, compiled in %.2f s",
+                  label, t1 - t0, time.perf_counter() - t1)
+    return (lib if ok else None), ok
+
+
+def _load_or_build(rnea, lib, label):
+    lib, _ = build(rnea, label, lib.parent)
+    if lib is None:
+        return None
     try:
-        return tuple(ca.external(f.name(), str(lib)) for f in funcs)
+        return tuple(ca.external(name, str(lib)) for name in KERNEL_FLAGS)
     except RuntimeError:
         return None

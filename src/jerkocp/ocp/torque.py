@@ -71,7 +71,7 @@ def compiled_solver(tr, f, rest, torque_block, spec, label="the robot"):
     H_blocks = _blockdiag(hes_k.map(N)(Zx, Kx, lam_tau), 3 * m + 1)
     H = HL(X, P, LF, LG[:n_rest]) + ca.triu(ca.mtimes([Wx.T, H_blocks, Wx]))
     opts = nlpsol_options(
-        spec,
+        spec, no_nlp_grad=True, calc_lam_p=False,  # no derivative of tau_k needed
         jac_g=ca.Function("jac_g", [X, P], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
         hess_lag=ca.Function("hess_lag", [X, P, LF, LG], [H],
                              ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]))
