@@ -12,10 +12,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import logging
 import math
 import os
 import re
 import sys
+import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -304,6 +306,53 @@ def _cmd_demo(args) -> int:
     return run_demo(args.out)
 
 
+# --- jerkocp compile -----------------------------------------------------------------
+
+def _compile_targets(names):
+    """``(label, model)`` of every robot named, all loaded before anything is compiled
+    (so a misspelt name fails at once, with one line naming it)."""
+    from . import robots
+
+    out = []
+    for name in names:
+        try:
+            with _quiet_native():
+                out.append((name, robots.load(name)))
+        except (ValueError, FileNotFoundError) as exc:
+            raise CommandError(str(exc)) from None
+    return out
+
+
+def _cmd_compile(args) -> int:
+    from ._native import compile as native
+    from ._native import rnea_kernels
+    from .dynamics import inverse_dynamics
+
+    targets = _compile_targets(args.robot)
+    folder = None
+    if args.cache_dir is not None:
+        folder = Path(args.cache_dir)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CommandError(f"`--cache-dir`: cannot make {folder}: "
+                               f"{exc.strerror or exc}") from None
+    if native.compiler() is None:
+        raise CommandError("no C compiler found (install gcc or set CC); without one, "
+                           "torque limits take the plain route")
+    for label, model in targets:
+        t0 = time.perf_counter()
+        lib, compiled = rnea_kernels.build(inverse_dynamics(model), label, folder)
+        if lib is None:
+            raise CommandError(f"{label}: the dynamics kernels could not be compiled in "
+                               f"{folder or native.cache_dir()} (compiler "
+                               f"{native.compiler()})")
+        what = "compiled" if compiled else "already cached"
+        print(f"{label}: {model.nv} joints, {what} in {time.perf_counter() - t0:.1f} s, "
+              f"in {lib.parent}")
+    return 0
+
+
 def add_commands(sub) -> None:
     """Register ``plan`` and ``figures``."""
     p = sub.add_parser("plan", help="plan from a problem file (JSON or YAML)",
@@ -333,6 +382,22 @@ def add_commands(sub) -> None:
     p = sub.add_parser("figures", help="write the paper's Fig. 2 and Fig. 3")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_figures)
+    add_compile_command(sub)
+
+
+def add_compile_command(sub) -> None:
+    """Register ``compile``."""
+    p = sub.add_parser("compile", help="compile robots' dynamics kernels ahead of time",
+                       description="Compile and cache the dynamics kernels that torque "
+                                   "limits use, so that the first solve does not wait for "
+                                   "the C compiler (a container build, a CI job). Prints "
+                                   "per robot the time taken and the cached library.")
+    p.add_argument("robot", nargs="+", metavar="ROBOT",
+                   help="a robot name (appendix_a, ur5, ur10, panda) or a URDF path")
+    p.add_argument("--cache-dir", default=None, metavar="DIR",
+                   help="cache folder (default: $JERKOCP_CACHE, else "
+                        "$XDG_CACHE_HOME/jerkocp or ~/.cache/jerkocp)")
+    p.set_defaults(func=_cmd_compile)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -364,6 +429,35 @@ def _one_line(prog, kind, message):
     print(f"{prog}: {kind}: {' '.join(str(message).split())}", file=sys.stderr)
 
 
+@contextlib.contextmanager
+def _info_lines(prog):
+    """The ``jerkocp`` logger's INFO lines (a robot's kernels being compiled) on stderr
+    while a command runs, as ``jerkocp COMMAND: ...``; the library itself installs no
+    handler. When stderr is file descriptor 2 the lines go to a copy of it, so that
+    they get through :func:`_quiet_native`."""
+    stream, own = sys.stderr, None
+    with contextlib.suppress(AttributeError, OSError, ValueError):
+        if sys.stderr.fileno() == 2:
+            sys.stderr.flush()
+            own = stream = os.fdopen(os.dup(2), "w", buffering=1, encoding="utf-8",
+                                     errors="replace")
+    handler = logging.StreamHandler(stream)
+    handler.setLevel(logging.INFO)
+    handler.setFormatter(logging.Formatter(f"{prog}: %(message)s"))
+    logger = logging.getLogger("jerkocp")
+    level = logger.level
+    logger.addHandler(handler)
+    if logger.getEffectiveLevel() > logging.INFO:
+        logger.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+        if own is not None:
+            own.close()
+
+
 def main(argv=None) -> int:
     """Run ``jerkocp`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     try:
@@ -372,7 +466,7 @@ def main(argv=None) -> int:
         _one_line(exc.prog, "error", exc)
         return 2
     prog = f"jerkocp {args.command}"
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, _info_lines(prog):
         try:
             status = args.func(args)
         except CommandError as exc:
