@@ -364,6 +364,16 @@ CASES = [
     Case("free-duration-rate-beyond-the-budget", plan("--rate", "1e9"),
          r"`--rate` 1e\+09 Hz over [\d.]+ s gives \d+ samples of 5 values as CSV",
          prob(FREE + "time_weight: 0.5\n")),
+    # jerkocp compile: every robot is loaded before anything is compiled
+    Case("compile-unknown-robot", ("compile", "ur5", "kuka"),
+         r"^jerkocp compile: error: unknown robot 'kuka'; known: appendix_a, ur5", sub=True),
+    Case("compile-missing-urdf", ("compile", "{d}/missing.urdf"),
+         r"^jerkocp compile: error: no URDF file at .*missing.urdf"),
+    Case("compile-bad-urdf", ("compile", "{d}/bad.urdf"), r"bad.urdf: not a valid URDF",
+         {"bad.urdf": "<robot>\n"}),
+    Case("compile-no-robot", ("compile",), r"^jerkocp compile: error: missing `ROBOT`"),
+    Case("compile-cache-dir-under-a-file", ("compile", "ur5", "--cache-dir", "{d}/p.yaml/c"),
+         r"^jerkocp compile: error: `--cache-dir`: cannot make .*p.yaml/c: Not a directory$"),
 ]
 
 
