@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 import bench_batch  # noqa: E402
 import bench_closed_form  # noqa: E402
+import bench_first_use  # noqa: E402
 import bench_nlp  # noqa: E402
 import bench_smoothness  # noqa: E402
 import bench_waypoints  # noqa: E402
@@ -65,6 +66,7 @@ def main(argv=None):
     sm = bench_smoothness.run(a.quick)
     wp = bench_waypoints.run(a.quick)
     bt = bench_batch.run(a.quick)
+    fu = bench_first_use.run(a.quick)
     total = time.perf_counter() - t0
     parts = [
         "# Benchmarks", "",
@@ -79,6 +81,7 @@ def main(argv=None):
         bench_smoothness.markdown(sm, figdir), "",
         bench_waypoints.markdown(wp, figdir), "",
         bench_batch.markdown(bt), "",
+        bench_first_use.markdown(fu), "",
     ]
     text = "\n".join(parts)
     out.write_text(text)

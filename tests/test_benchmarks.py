@@ -21,6 +21,7 @@ def test_run_all_quick(tmp_path):
     text = out.read_text()
     for heading in ("Closed form: scaling", "Per-call planning", "Batch throughput",
                     "The NLP", "QP plugins", "Torque-limited", "Smoothness",
-                    "Many problems", "Time-optimal through waypoints"):
+                    "Many problems", "Time-optimal through waypoints",
+                    "First use of a robot"):
         assert heading in text
     assert (tmp_path / "figures" / "scaling.png").stat().st_size > 5000

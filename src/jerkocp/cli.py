@@ -5,6 +5,9 @@ with status 2 after one line on stderr, ``jerkocp COMMAND: error: ...``, naming 
 option or field in backticks; ``jerkocp plan`` then writes no output at all (every
 output goes to a temporary first and is moved into place only when all succeeded).
 ``jerkocp plan A B ... --out-dir DIR`` plans many files (:mod:`jerkocp._plan_many`).
+The library's INFO lines (a robot's dynamics kernels being compiled on first use) go to
+stderr too, as ``jerkocp COMMAND: ...``; a bad command line, file or robot fails before
+anything is compiled.
 """
 
 from __future__ import annotations
