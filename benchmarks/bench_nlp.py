@@ -159,7 +159,7 @@ def markdown(res) -> str:
                          "active torque limits", "J", "closed form (no limits)"], rows))
     out += ["", "Goal: the Appendix A solve at most 1 s after the problem is built. The "
             "build includes compiling the RNEA kernels once per robot and cache folder "
-            "(about 7 s with gcc -O1, then cached on disk)."]
+            "(about 7 s with gcc -O1, then cached on disk: see \"First use of a robot\")."]
     return "\n".join(out)
 
 

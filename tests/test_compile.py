@@ -129,7 +129,8 @@ def test_compiler_processes_run_in_parallel(tmp_path, monkeypatch):
         sources[-1].write_text(f"int f{k}(void) {{ return {k + 40}; }}\n")
     lib = tmp_path / "out" / "lib.so"
     lib.parent.mkdir()
-    assert _compile.compile_objects(sources, lib, [("-O1",), ("-O0",)])
+    pairs = zip(sources, [("-O1",), ("-O0",)], strict=True)  # an iterator: in order
+    assert _compile.compile_objects(pairs, lib)
     stamps = [line.split() for line in log.read_text().splitlines()]
     # two compiles then the link: the second compile starts before the first one ends
     assert [s[0] for s in stamps[:2]] == ["start", "start"], stamps

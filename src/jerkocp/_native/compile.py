@@ -108,32 +108,37 @@ def compile_shared(source: Path, lib: Path, flags=FLAGS) -> bool:
 
 def compile_objects(sources, lib: Path, flags=FLAGS) -> bool:
     """Compile C files into one shared library ``lib`` unless it exists: the files in
-    parallel (:func:`jobs` compiler processes, the largest file first), then one link
-    into a temporary file beside ``lib``, renamed into place. ``flags`` is one tuple for
-    every file or one tuple per file. Returns whether ``lib`` is there afterwards."""
+    parallel (:func:`jobs` compiler processes), then one link into a temporary file
+    beside ``lib``, renamed into place. Returns whether ``lib`` is there afterwards.
+
+    ``sources`` is a list of C files, compiled with ``flags``, the largest first; or an
+    iterator of ``(file, flags)`` pairs, each compiled as soon as the iterator gives it
+    (so that writing the next file overlaps compiling the last one).
+    """
     if lib.exists():
         return True
     cc = compiler()
     if cc is None:
         return False
-    sources = [Path(s) for s in sources]
-    per_file = (list(flags) if flags and not isinstance(flags[0], str)
-                else [tuple(flags)] * len(sources))
-    if len(per_file) != len(sources):
-        raise ValueError("`flags` must be one tuple, or one tuple per source.")
+    if isinstance(sources, (list, tuple)):
+        files = sorted((Path(f) for f in sources), key=lambda f: -f.stat().st_size)
+        sources = ((f, flags) for f in files)
     partial = lib.with_name(f".{lib.name}.{os.getpid()}.tmp")
+
+    def build(src, fl, obj):
+        return subprocess.run([cc, *fl, "-fPIC", "-c", "-o", str(obj), str(src)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              timeout=1800).returncode
+
     with tempfile.TemporaryDirectory() as tmp:
-        objs = [Path(tmp) / f"{k}-{s.stem}.o" for k, s in enumerate(sources)]
-        order = sorted(range(len(sources)), key=lambda k: -sources[k].stat().st_size)
-
-        def build(k):
-            return subprocess.run([cc, *per_file[k], "-fPIC", "-c", "-o", str(objs[k]),
-                                   str(sources[k])], stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.DEVNULL, timeout=1800).returncode
-
+        objs = []
         try:
-            with ThreadPoolExecutor(max_workers=min(jobs(), len(sources))) as pool:
-                if any(pool.map(build, order)):
+            with ThreadPoolExecutor(max_workers=jobs()) as pool:
+                running = []
+                for k, (src, fl) in enumerate(sources):
+                    objs.append(Path(tmp) / f"{k}-{Path(src).stem}.o")
+                    running.append(pool.submit(build, src, tuple(fl), objs[-1]))
+                if any([r.result() for r in running]):
                     return False
             subprocess.run([cc, "-shared", "-o", str(partial), *map(str, objs)], check=True,
                            capture_output=True, timeout=300)

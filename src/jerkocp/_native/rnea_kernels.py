@@ -104,16 +104,17 @@ def build(rnea, label="the robot", folder=None):
                  lib.parent)
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
-            sources = []
-            for f in funcs:  # one file each: the compiler runs on them in parallel
-                cg = ca.CodeGenerator(f"{f.name()}.c")
-                cg.add(f)
-                cg.generate(tmp + os.sep)
-                sources.append(Path(tmp) / f"{f.name()}.c")
-            t1 = time.perf_counter()
-            ok = compile_objects(sources, lib, [KERNEL_FLAGS[f.name()] for f in funcs])
-        log.debug("dynamics kernels for %s: C generated in %.2f s, compiled in %.2f s",
-                  label, t1 - t0, time.perf_counter() - t1)
+
+            def sources():  # the Hessian first: its compile is the longest
+                for f in reversed(funcs):
+                    cg = ca.CodeGenerator(f"{f.name()}.c")
+                    cg.add(f)
+                    cg.generate(tmp + os.sep)
+                    yield Path(tmp) / f"{f.name()}.c", KERNEL_FLAGS[f.name()]
+
+            ok = compile_objects(sources(), lib)  # one compiler process per file, at once
+        log.debug("dynamics kernels for %s generated and compiled in %.2f s", label,
+                  time.perf_counter() - t0)
     return (lib if ok else None), ok
 
 
