@@ -51,9 +51,26 @@ def solve(d):
     sol = prob.solve()
     return time.perf_counter() - t0, sol
 first, sol = solve(0.05)
-more = [solve(d)[0] for d in np.linspace(0.04, 0.06, repeat)]
+runs = [solve(d) for d in np.linspace(0.04, 0.06, repeat)]
+more = [w for w, _ in runs]
+hess_l = [s.stats.get("t_wall_nlp_hess_l", float("nan")) for _, s in runs]
+hes = None
+if repeat:  # the Hessian kernel alone, per sample, 500 samples per call
+    from jerkocp._native.rnea_kernels import kernels
+    m, N = model.nv, 500
+    H = kernels(jk.inverse_dynamics(model))[2].map(N)
+    Z = np.vstack([np.random.default_rng(0).normal(size=(3 * m, N)), np.ones((1, N))])
+    K = np.tile(np.r_[np.zeros(m), np.ones(m), 2.0][:, None], N)
+    L = np.ones((m, N))
+    calls = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        H(Z, K, L)
+        calls.append((time.perf_counter() - t0) / N)
+    hes = min(calls)
 print(json.dumps({"n_dof": model.nv, "first": first, "success": bool(sol.success),
-                  "warm": statistics.median(more) if more else None}))
+                  "warm": statistics.median(more) if more else None, "hes": hes,
+                  "hess_l": statistics.median(hess_l) if hess_l else None}))
 """
 
 
@@ -90,31 +107,39 @@ def _compile_command(spec, cache):
     return time.perf_counter() - t0
 
 
-def run(quick=False, robots=None, before=None):
-    robots = robots or (["ur5"] if quick else list(ROBOTS))
-    res = {"rows": [], "tradeoff": [], "load": [_load()]}
+def run(quick=False, robots=None, before=None, repeat=1):
+    """Each cold time is the least of ``repeat`` runs, "before" and now interleaved (the
+    least is the one the machine's other users disturbed least)."""
+    robots = (["ur5"] if quick else list(ROBOTS)) if robots is None else robots
+    res = {"rows": [], "tradeoff": [], "load": [_load()], "repeat": repeat}
     with tempfile.TemporaryDirectory(prefix="jerkocp-first-use-") as tmp:
         for name in robots:
             spec = ROBOTS[name]
-            row = {"robot": name}
-            if before is not None:
-                row["before"] = _child(spec, Path(tmp) / f"{name}-before", src=before)["first"]
-            cold = _child(spec, Path(tmp) / f"{name}-solve")
-            res["load"].append(_load())
-            row.update(n_dof=cold["n_dof"], cold=cold["first"], success=cold["success"])
-            row["compile"] = _compile_command(spec, Path(tmp) / f"{name}-cli")
-            res["load"].append(_load())
-            row["warm"] = _child(spec, Path(tmp) / f"{name}-cli")["first"]
+            runs = []
+            for k in range(repeat):
+                one = {}
+                if before is not None:
+                    one["before"] = _child(spec, Path(tmp) / f"{name}-before{k}",
+                                           src=before)["first"]
+                cold = _child(spec, Path(tmp) / f"{name}-solve{k}")
+                res["load"].append(_load())
+                one.update(n_dof=cold["n_dof"], cold=cold["first"], success=cold["success"])
+                one["compile"] = _compile_command(spec, Path(tmp) / f"{name}-cli{k}")
+                res["load"].append(_load())
+                runs.append(one)
+            row = {"robot": name, **{key: min(r[key] for r in runs) for key in runs[0]}}
+            row["warm"] = _child(spec, Path(tmp) / f"{name}-cli0")["first"]
             res["rows"].append(row)
             print(row, flush=True)
         if not quick:  # the Hessian kernel at -O1 (the default) and at -O0
             for flags in ("-O1", "-O0"):
                 cache = Path(tmp) / f"tradeoff{flags}"
                 cold = _child("panda", cache, flags=flags)
-                warm = [_child("panda", cache, n=n, repeat=5, flags=flags)["warm"]
-                        for n in (21, 101)]
+                warm = [_child("panda", cache, n=n, repeat=7, flags=flags) for n in (21, 101)]
                 res["tradeoff"].append({"flags": flags, "cold": cold["first"],
-                                        "warm21": warm[0], "warm101": warm[1]})
+                                        "warm": [w["warm"] for w in warm],
+                                        "hess_l": [w["hess_l"] for w in warm],
+                                        "hes": min(w["hes"] for w in warm)})
                 res["load"].append(_load())
                 print(res["tradeoff"][-1], flush=True)
     return res
@@ -139,30 +164,40 @@ def markdown(res) -> str:
         "`jerkocp compile ROBOT...` does it ahead of time. Each number is one fresh process "
         "with its own cache folder: the first `solve()` with torque limits on 21 nodes "
         "(the NLP's build included), the wall time of `jerkocp compile` (the interpreter's "
-        "start included), and the first solve once the cache is warm.", "",
+        "start included), and the first solve once the cache is warm"
+        + (f"; cold times are the least of {res['repeat']} runs" if res["repeat"] > 1 else "")
+        + ".", "",
         md_table(header, rows), "",
         (f"One-minute load average during the run: {min(load):.1f} to {max(load):.1f} on "
          f"{os.cpu_count()} cores; the machine is shared, so cold times vary by tens of "
          "percent from run to run." if load else ""),
     ]
+    if not rows:
+        parts = parts[:1]
     if has_before:
-        parts += ["", "\"Before\" is the same measurement, interleaved in the same run, with "
+        parts += ["", "\"Before\" is the same first solve, interleaved in the same run, with "
                       "the package as it was before the kernels were reworked: the kernel "
                       "file with the torque carried a second Jacobian that only CasADi's "
                       "`nlp_grad` used (a third of the C code of a small robot), and "
                       "every compiler process was started at once."]
     if res["tradeoff"]:
         t = {r["flags"]: r for r in res["tradeoff"]}
-        rows = [[f"`{f}`", _s(r["cold"]), _s(r["warm21"]), _s(r["warm101"])]
+        rows = [[f"`{f}`", _s(r["cold"]), f"{r['hes'] * 1e6:.1f} us",
+                 " / ".join(_s(x) for x in r["warm"]), " / ".join(_s(x) for x in r["hess_l"])]
                 for f, r in t.items()]
         parts += ["", "### The Hessian kernel's optimisation level (Panda)", "",
                   "Most of a cold start is gcc's register allocation on the Hessian kernel, "
                   "one straight-line function of some 30 000 operations for the Panda; it "
                   "bounds the wall time however many cores compile the other kernels. At "
-                  "`-O0` it compiles several times faster, but it evaluates about half as "
-                  "fast, and every solve pays for that:", "",
-                  md_table(["Hessian kernel", "first solve, cold", "warm solve, 21 nodes",
-                            "warm solve, 101 nodes"], rows), "",
+                  "`-O0` it compiles several times faster, but it evaluates two to three "
+                  "times slower, and every solve pays for that:", "",
+                  md_table(["Hessian kernel", "first solve, cold", "Hessian, per sample",
+                            "warm solve, 21 / 101 nodes",
+                            "of which Ipopt's Hessian callback"], rows), "",
+                  "Warm solves and their Hessian callbacks (`t_wall_nlp_hess_l`) are medians "
+                  "of 7 in one process; the per-sample time is the least of 7 calls on 500 "
+                  "samples. Whole solves vary from run to run by more than the callbacks "
+                  "differ; the callbacks' difference is what `-O0` costs every solve.", "",
                   "The default stays `-O1` (`KERNEL_FLAGS` in "
                   "`jerkocp/_native/rnea_kernels.py`): solves are not made slower to "
                   "shorten a once-per-robot compile that `jerkocp compile` can move out of "
@@ -173,10 +208,12 @@ def markdown(res) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--robots", nargs="+", choices=list(ROBOTS))
+    ap.add_argument("--robots", nargs="*", choices=list(ROBOTS),
+                    help="the robots of the first table (none: only the -O trade-off)")
     ap.add_argument("--before", default=None, help="src folder of an older jerkocp")
+    ap.add_argument("--repeat", type=int, default=1, help="cold runs per robot (least kept)")
     a = ap.parse_args(argv)
-    print(markdown(run(a.quick, a.robots, a.before)))
+    print(markdown(run(a.quick, a.robots, a.before, a.repeat)))
     return 0
 
 

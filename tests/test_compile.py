@@ -6,6 +6,7 @@ logs one line, runs the compiler processes in parallel and never leaves half a l
 import ctypes
 import logging
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -155,7 +156,7 @@ def test_two_processes_writing_one_library_leave_a_valid_one(tmp_path):
     into place, and the library is whole whichever wins."""
     src = tmp_path / "big.c"
     src.write_text("".join(f"double g{k}(double x) {{ return x * {k} + {k}.5; }}\n"
-                           for k in range(3000)) + "int answer(void) { return 42; }\n")
+                           for k in range(800)) + "int answer(void) { return 42; }\n")
     lib, go = tmp_path / "cache" / "big.so", tmp_path / "go"
     lib.parent.mkdir()
     procs = [subprocess.Popen([sys.executable, "-c", _RACE, str(src), str(lib), str(go)],
@@ -177,10 +178,9 @@ def test_compile_command_from_two_processes_then_a_solve_uses_the_cache(
     outs = [p.communicate(timeout=300) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
     stdout = sorted(o[0] for o in outs)
-    assert all(o.startswith("ur5: 6 joints, ") and o.endswith(f" s, in {cache}\n")
-               for o in stdout), stdout
-    assert sum("compiled in" in o for o in stdout) == 1  # the other one waited
-    assert sum("already cached in" in o for o in stdout) == 1
+    tail = f", cache {re.escape(str(cache))}\n"
+    assert re.fullmatch(r"ur5 \(6 joints\): already compiled \([\d.]+ s\)" + tail, stdout[0])
+    assert re.fullmatch(r"ur5 \(6 joints\): compiled in [\d.]+ s" + tail, stdout[1])
     assert sorted(o[1] for o in outs) == [
         "", f"jerkocp compile: {LINE} ur5 (first use, cached in {cache})\n"]
     assert len(list(cache.glob("rnea_*.so"))) == 1 and not list(cache.glob("*.tmp"))

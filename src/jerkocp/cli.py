@@ -350,9 +350,9 @@ def _cmd_compile(args) -> int:
             raise CommandError(f"{label}: the dynamics kernels could not be compiled in "
                                f"{folder or native.cache_dir()} (compiler "
                                f"{native.compiler()})")
-        what = "compiled" if compiled else "already cached"
-        print(f"{label}: {model.nv} joints, {what} in {time.perf_counter() - t0:.1f} s, "
-              f"in {lib.parent}")
+        took = f"{time.perf_counter() - t0:.1f} s"
+        what = f"compiled in {took}" if compiled else f"already compiled ({took})"
+        print(f"{label} ({model.nv} joints): {what}, cache {lib.parent}")
     return 0
 
 
