@@ -268,6 +268,8 @@ def explicit(t, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None
                        0.0, 0.0, a_end=1.0))
 # bug: the fixed a_end = 0 missed by 5.1e-7 (two short steps; see the exact-optimum test)
 @example(case=explicit([0.0, 2e-5, 1e-3, 1.0], 0.0, 1.0, a_end=0.0))
+@example(case=explicit([0.0, 9.99000999e-04, 1.0], 0.0, 0.0, a_end=1.0))  # square system
+@example(case=explicit([0.0, 0.999001, 1.0], 0.0, 0.0, v_end=1.0, a_start=1.0))  # QR, fixed a1
 def test_minimize_jerk_boundary_conditions_and_c2(case):
     """minimize_jerk meets its end positions, velocities and fixed accelerations to 1e-8
     of the data's scale on grids whose steps differ up to 1e3-fold, to 1e-6 beyond (the
@@ -413,6 +415,8 @@ def exact_optimum(t, q0, q1, v0, v1, a0=None, a1=None):
 # bug: a_end = 0 fixed on a grid with two short steps: J 5e-7 below the exact optimum
 # (the returned spline misses a_end by 5e-7)
 @example(case=explicit([0.0, 2e-5, 1e-3, 1.0], 0.0, 1.0, a_end=0.0))
+@example(case=explicit([0.0, 0.99976673, 0.99999, 1.0], 0.0, 0.0, a_start=0.001))
+@example(case=explicit([0.0, 0.999001, 1.0], 0.0, 0.0, v_end=1.0, a_start=1.0))
 def test_minimize_jerk_equals_the_exact_optimum_on_small_grids(case):
     """On grids of 3 to 6 nodes the closed form's J equals the exact rational optimum of
     eqs. (7)-(31) of the same floating-point data, to 1e-9."""
@@ -491,6 +495,7 @@ def seven(lo, hi):
          generous=None)
 # bug: a valid but tiny end velocity: ZeroDivisionError (RuntimeWarning: r**2 underflows)
 @example(case=explicit([0.0, 0.5, 1.0], 0.0, 0.0, v_end=1e-200), generous=None)
+@example(case=explicit([0.0, 0.999001, 1.0], 0.0, 0.0, v_end=1.0, a_start=1.0), generous=None)
 def test_nlp_equals_closed_form_when_no_limit_is_active(case, generous):
     """JerkProblem with no limits, or with limits beyond everything the NLP bounds at
     the closed-form optimum (the velocity's and position's Bernstein coefficients),

@@ -166,8 +166,18 @@ class _Projection:
         representers' interval means weighted by ``sqrt(hn)``, through ``B^T = Q R``
         (the condition number of ``B``, not of its Gram matrix). A free ``alpha_1`` is
         the weighted least-squares fit of the conditions."""
-        if self.hn.size < self.M.shape[0]:  # fewer intervals than conditions: no QR
-            return a1n, None, np.full_like(r, np.inf)
+        if self.hn.size < self.M.shape[0]:  # fewer intervals than conditions
+            if a1n is not None or self.hn.size + 1 != self.M.shape[0]:
+                return a1n, None, np.full_like(r, np.inf)
+            # as many unknowns (the jerks and alpha_1) as conditions: a square solve
+            A = np.c_[self.M * self.hn, self.g]
+            with np.errstate(all="ignore"):
+                sol = np.linalg.lstsq(A, r, rcond=None)[0]
+                res = A @ sol - r
+            if not np.all(np.isfinite(res)):
+                res = np.full_like(res, np.inf)
+            return sol[-1], sol[:-1], res
+        fixed = a1n is not None
         w = np.sqrt(self.hn)
         Bt = (self.M * w).T  # (n-1, m)
         Q, R = np.linalg.qr(Bt)
@@ -179,7 +189,9 @@ class _Projection:
                 rhat = rhat - np.outer(ghat, a1n)
             uw = Q @ rhat
             u = uw / w[:, None]
-            res = (self.M * self.hn) @ u + np.outer(self.g, a1n) - r
+            # ``r`` already holds the conditions less g alpha_1 when alpha_1 is fixed
+            res = (self.M * self.hn) @ u - r if fixed else \
+                (self.M * self.hn) @ u + np.outer(self.g, a1n) - r
         if not np.all(np.isfinite(res)):
             res = np.full_like(res, np.inf)
         return a1n, u, res
