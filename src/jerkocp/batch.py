@@ -116,7 +116,7 @@ class _Shipper:
         self._by_model = {}  # id(model) -> (bytes, model)
 
     def record(self, problem, where):
-        rnea = problem._rnea
+        rnea = problem.inverse_dynamics
         if rnea is None:
             return None
         hit = self._by_rnea.get(id(rnea))
@@ -128,7 +128,7 @@ class _Shipper:
                                 f"cannot serialize its inverse dynamics: {exc})") from None
             hit = self._by_rnea[id(rnea)] = (text, rnea)
         text = hit[0]
-        model = problem._model
+        model = problem.robot_model
         blob = None
         if model is not None:
             got = self._by_model.get(id(model))
@@ -136,8 +136,7 @@ class _Shipper:
                 got = self._by_model[id(model)] = (pickle.dumps(model, protocol=5), model)
             blob = got[0]
         digest = hashlib.sha256(text.encode())
-        if problem._digest is None:  # what the worker's cache keys on, computed once here
-            problem._digest = digest.hexdigest()
+        problem.dynamics_digest()  # what the worker's cache keys on, computed once here
         if blob is not None:
             digest.update(b"|model|" + blob)
         key = digest.hexdigest()
@@ -148,9 +147,7 @@ class _Shipper:
     def payload(self, problem, where):
         """``(pickled problem without its robot, robot key or None)``."""
         key = self.record(problem, where)
-        clone = object.__new__(type(problem))
-        clone.__dict__ = {**problem.__dict__, "_rnea": None, "_dynamics": None,
-                          "_model": None}
+        clone = problem.without_robot()
         try:
             data = pickle.dumps(clone, protocol=5)
         except (pickle.PicklingError, TypeError, AttributeError) as exc:
@@ -241,7 +238,7 @@ def run_task(data, robot, options, caller_versions):
     problem = pickle.loads(data)
     entry = _robot(robot)
     if entry is not None:
-        problem._rnea, problem._dynamics, problem._model = entry
+        problem.attach_robot(*entry)
     try:
         sol = problem.solve(**options)
     except Exception as exc:  # noqa: BLE001 - the member's failure, reported to the caller
@@ -538,8 +535,8 @@ def solve_many(problems, *, executor=None, errors="raise", progress=False, **sol
             if not ok and errors == "raise":
                 raise _note(value, i)
             problem = members[i][0]
-            if ok and problem._dynamics is not None:
-                value = dataclasses.replace(value, dynamics=problem._dynamics)
+            if ok and problem.dynamics is not None:
+                value = dataclasses.replace(value, dynamics=problem.dynamics)
             results[i] = value
     except BaseException:
         backend.cancel(pending)

@@ -165,6 +165,39 @@ class Formulation:
         inputs = self.numbers(Unbuilt(tr, user_rows), settings, sc).inputs
         return tr, user_rows, inputs
 
+    # -- the robot, for what moves problems between processes (batch.py) ----------
+    @property
+    def inverse_dynamics(self):
+        """The CasADi inverse dynamics ``(q, v, a) -> tau`` of the problem's robot, or
+        ``None``."""
+        return self._rnea
+
+    @property
+    def robot_model(self):
+        """The ``pinocchio.Model`` the problem was given, or ``None``."""
+        return self._model
+
+    @property
+    def dynamics(self):
+        """The numeric dynamics (:class:`~jerkocp.dynamics.Dynamics`), or ``None``."""
+        return self._dynamics
+
+    def dynamics_digest(self):
+        """The digest of the robot's inverse dynamics that the cache of built solvers
+        keys on (computed once, kept through pickling)."""
+        return self._dynamics_digest()
+
+    def without_robot(self):
+        """A shallow copy without its robot (to pickle the problem's data alone; the
+        robot travels once per worker and comes back with :meth:`attach_robot`)."""
+        clone = object.__new__(type(self))
+        clone.__dict__ = {**self.__dict__, "_rnea": None, "_dynamics": None, "_model": None}
+        return clone
+
+    def attach_robot(self, rnea, dynamics, model):
+        """Give the problem its robot back (a problem pickled without it)."""
+        self._rnea, self._dynamics, self._model = rnea, dynamics, model
+
     def feasible_start(self, settings):
         """Whether the first guess is known to meet every limit and condition (then the
         problem is feasible whatever a solver reports); False when not known."""
