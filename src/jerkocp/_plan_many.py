@@ -88,8 +88,8 @@ def _check_args(args):
     fmt = (args.format or "csv").lower()
     if fmt not in _FORMATS:
         raise CommandError(f"`--format` must be csv or json, got {args.format!r}")
-    rate = cli._positive(args.rate, "--rate", "samples per second")
-    max_time = None if args.max_time is None else cli._positive(args.max_time, "--max-time",
+    rate = cli.positive(args.rate, "--rate", "samples per second")
+    max_time = None if args.max_time is None else cli.positive(args.max_time, "--max-time",
                                                                 "seconds")
     if args.workers is not None and args.scheduler is not None:
         raise CommandError("`--workers` and `--scheduler` exclude each other (the "
@@ -173,11 +173,11 @@ def run(args) -> int:
     try:
         for i, name in enumerate(args.problem):
             target = out_dir / f"{Path(name).stem}.{fmt}"
-            opts = cli._PlanOptions(target, f".{fmt}", rate, None, max_time)
+            opts = cli.PlanOptions(target, f".{fmt}", rate, None, max_time)
             try:
-                pf = cli._read_problem(name)
-                options = cli._solver_options(pf, opts)
-                cli._check_memory(pf, opts)
+                pf = cli.read_problem(name)
+                options = cli.solver_options(pf, opts)
+                cli.check_memory(pf, opts)
             except CommandError as exc:
                 failures[i] = str(exc)
                 continue
@@ -185,7 +185,7 @@ def run(args) -> int:
             kw = dict(pf.kwargs)
             if not pf.needs_nlp:
                 try:
-                    with cli._quiet_native():
+                    with cli.quiet_native():
                         planned[i] = (pf, *io.solve_problem(kw, pf.solver, options))
                 except (ValueError, TypeError) as exc:
                     failures[i] = f"{pf.path}: {exc}"
@@ -227,7 +227,7 @@ def run(args) -> int:
         outputs = OutputSet({"--out": opts.out})
         try:
             with outputs as tmp:
-                cli._write(pf, traj, sol, tmp, opts)
+                cli.write_outputs(pf, traj, sol, tmp, opts)
             written += 1
         except CommandError as exc:
             failures[i] = f"{pf.path}: {exc}"
@@ -235,7 +235,7 @@ def run(args) -> int:
             target = exc.filename if exc.filename is not None else opts.out
             failures[i] = f"`--out-dir`: cannot write {target}: {exc.strerror or exc}"
     for i in sorted(failures):
-        cli._one_line("jerkocp plan", "error", failures[i])
+        cli.one_line("jerkocp plan", "error", failures[i])
     n = len(args.problem)
     tail = f"; {len(failures)} failed" if failures else ""
     print(f"planned {written} of {n} problem{'s' if n != 1 else ''} into {out_dir}{tail}",

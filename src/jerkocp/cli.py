@@ -67,7 +67,7 @@ class _Parser(argparse.ArgumentParser):
 # --- jerkocp plan --------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class _PlanOptions:
+class PlanOptions:
     out: Path
     fmt: str
     rate: float
@@ -75,7 +75,7 @@ class _PlanOptions:
     max_time: float | None
 
 
-def _positive(text, option, what):
+def positive(text, option, what):
     try:
         val = float(text)
     except ValueError:
@@ -96,18 +96,18 @@ def _suffix(path, option, allowed):
 
 def _plan_options(args):
     fmt = _suffix(args.out, "--out", _OUT_SUFFIXES)
-    rate = _positive(args.rate, "--rate", "samples per second")
+    rate = positive(args.rate, "--rate", "samples per second")
     plot = None
     if args.plot is not None:
         _suffix(args.plot, "--plot", _PLOT_SUFFIXES)
         plot = Path(args.plot)
-    max_time = None if args.max_time is None else _positive(args.max_time, "--max-time",
+    max_time = None if args.max_time is None else positive(args.max_time, "--max-time",
                                                              "seconds")
-    return _PlanOptions(Path(args.out), fmt, rate, plot, max_time)
+    return PlanOptions(Path(args.out), fmt, rate, plot, max_time)
 
 
 @contextlib.contextmanager
-def _quiet_native(enabled=True):
+def quiet_native(enabled=True):
     """Silence what the libraries print while a problem is read and solved (urdfdom's
     parse errors on file descriptor 2, Ipopt's option complaints through CasADi on
     Python's ``sys.stdout``): the one line on stderr is ours."""
@@ -135,17 +135,17 @@ def _quiet_native(enabled=True):
             os.close(devnull)
 
 
-def _read_problem(path):
+def read_problem(path):
     from . import io
 
     try:
-        with _quiet_native():
+        with quiet_native():
             return io.read_problem(path)
     except io.ProblemError as exc:
         raise CommandError(f"{path}: {exc}") from None
 
 
-def _solver_options(pf, opts):
+def solver_options(pf, opts):
     """The file's ``solver_options`` with ``--max-time`` as Ipopt's ``max_wall_time``
     (the command line wins over the file)."""
     options = dict(pf.solver_options)
@@ -158,7 +158,7 @@ def _solver_options(pf, opts):
     return options
 
 
-def _check_memory(pf, opts):
+def check_memory(pf, opts):
     """Refuse, before solving, samples or plot points beyond the memory budget."""
     from . import _budget, io
 
@@ -171,7 +171,7 @@ def _check_memory(pf, opts):
         n_nodes = times.size
     try:
         if times is not None and pf.kwargs.get("time_weight") is None:
-            # else the duration is the solver's: checked when it is known (_write)
+            # else the duration is the solver's: checked when it is known (write_outputs)
             io.check_samples(times[-1] - times[0], opts.rate,
                              1 + (5 if robot is not None else 4) * m, opts.fmt[1:],
                              "--rate")
@@ -190,7 +190,7 @@ def _solve(pf, options, opts):
     from .exceptions import JerkOCPError
 
     try:
-        with _quiet_native(not options.get("verbose")):
+        with quiet_native(not options.get("verbose")):
             return io.solve_problem(pf.kwargs, pf.solver, options)
     except JerkOCPError as exc:
         status = getattr(exc, "status", None)
@@ -206,7 +206,7 @@ def _solve(pf, options, opts):
         raise CommandError(f"{pf.path}: {field}{exc}") from None
 
 
-def _write(pf, traj, sol, tmp, opts):
+def write_outputs(pf, traj, sol, tmp, opts):
     from . import io
 
     src = sol if sol is not None else traj
@@ -251,14 +251,14 @@ def _cmd_plan(args) -> int:
             raise CommandError(f"`--{option.replace('_', '-')}` needs `--out-dir`")
     args.problem = args.problem[0]
     opts = _plan_options(args)
-    pf = _read_problem(args.problem)
-    options = _solver_options(pf, opts)
-    _check_memory(pf, opts)
+    pf = read_problem(args.problem)
+    options = solver_options(pf, opts)
+    check_memory(pf, opts)
     outputs = OutputSet({"--out": opts.out, "--plot": opts.plot})
     try:
         with outputs as tmp:
             traj, sol = _solve(pf, options, opts)
-            _write(pf, traj, sol, tmp, opts)
+            write_outputs(pf, traj, sol, tmp, opts)
     except OSError as exc:
         label = outputs.failed or "--out"
         target = exc.filename if exc.filename is not None else outputs.targets[label]
@@ -319,7 +319,7 @@ def _compile_targets(names):
     out = []
     for name in names:
         try:
-            with _quiet_native():
+            with quiet_native():
                 out.append((name, robots.load(name)))
         except (ValueError, FileNotFoundError) as exc:
             raise CommandError(str(exc)) from None
@@ -428,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _one_line(prog, kind, message):
+def one_line(prog, kind, message):
     print(f"{prog}: {kind}: {' '.join(str(message).split())}", file=sys.stderr)
 
 
@@ -437,7 +437,7 @@ def _info_lines(prog):
     """The ``jerkocp`` logger's INFO lines (a robot's kernels being compiled) on stderr
     while a command runs, as ``jerkocp COMMAND: ...``; the library itself installs no
     handler. When stderr is file descriptor 2 the lines go to a copy of it, so that
-    they get through :func:`_quiet_native`."""
+    they get through :func:`quiet_native`."""
     stream, own = sys.stderr, None
     with contextlib.suppress(AttributeError, OSError, ValueError):
         if sys.stderr.fileno() == 2:
@@ -466,24 +466,24 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except _UsageError as exc:
-        _one_line(exc.prog, "error", exc)
+        one_line(exc.prog, "error", exc)
         return 2
     prog = f"jerkocp {args.command}"
     with warnings.catch_warnings(record=True) as caught, _info_lines(prog):
         try:
             status = args.func(args)
         except CommandError as exc:
-            _one_line(prog, "error", exc)
+            one_line(prog, "error", exc)
             return 2
         except MemoryError:
-            _one_line(prog, "error", "out of memory (lower `--rate` or the number of nodes, "
+            one_line(prog, "error", "out of memory (lower `--rate` or the number of nodes, "
                                      "or the budget JERKOCP_MAX_MEMORY)")
             return 2
         except KeyboardInterrupt:
-            _one_line(prog, "error", "interrupted")
+            one_line(prog, "error", "interrupted")
             return 130
     for text in dict.fromkeys(str(w.message) for w in caught):
-        _one_line(prog, "warning", text)
+        one_line(prog, "warning", text)
     return status
 
 
