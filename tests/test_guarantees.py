@@ -229,6 +229,16 @@ def test_user_constraints_are_checked_like_limits():
     (lambda: jk.paper.table1(steps=(0,)), ValueError, "`steps` must be a positive"),
     (lambda: jk.paper.table1(steps=(0.3,)), ValueError, "whole number of intervals"),
     (lambda: jk.minimize_jerk([0, 1], 0, 1)(1.5), ValueError, "outside the trajectory's span"),
+    (lambda: jk.minimize_jerk([0, 1], 0, 1).derivative()(1.5), ValueError, "outside the"),
+    (lambda: jk.minimize_jerk([0, 1], 0, 1).integrate(0, 2), ValueError, "`b` = 2.0 lies"),
+    (lambda: jk.minimize_jerk([0, 1, 2], None, 1), TypeError, "`q_start` must be numeric"),
+    (lambda: jk.JerkPlanner([0, 1, 2]).plan(None, 1), TypeError, "`q_start` must be numeric"),
+    (lambda: JerkProblem([0, 1, 2], 0, 1, v_end=None), TypeError, "`v_end` must be numeric"),
+    (lambda: jk.minimize_jerk([0, 1e308, 1.7e308], 0, 1), ValueError, "`times` spans 1.7e"),
+    (lambda: jk.minimize_jerk([0, 1e-310, 2e-310], 0, 1), ValueError, "`times` has a step"),
+    (lambda: jk.minimize_jerk([0, 1, 2], -1e308, 1e308), ValueError, "`q_start` = -1e"),
+    (lambda: jk.minimize_jerk([0, 1, 1], 0, 1), ValueError,
+     "strictly increasing \\(entry 2 = 1.0 follows 1.0\\)"),
 ])
 def test_smaller_reproducers_get_a_clear_error(make, exc, match):
     with pytest.raises(exc, match=match):
@@ -241,6 +251,8 @@ def test_torques_past_the_end_are_refused():
     assert sol.torque([0.0, 1.0]).shape == (2, 6)
     with pytest.raises(ValueError, match="`t` = 1.5 lies outside"):
         sol.torque([0.5, 1.5])
+    with pytest.raises(ValueError, match="`t` must be a scalar or one-dimensional"):
+        sol.torque(np.array([[0.1, 0.2]]))
 
 
 def test_an_infeasible_duration_names_the_shortest_one():

@@ -65,13 +65,25 @@ def test_two_nodes_is_the_cubic_law():
     assert s.jerk_cost == pytest.approx(144 * 0.6**2 / 2**5, rel=1e-13)
 
 
-def test_derivative_returns_plain_ppoly():
+def test_derivative_is_a_ppoly_bounded_to_the_span():
     s = ClampedCubicSpline([0.0, 1.0, 2.0], [0.0, 1.0, 0.0])
     d = s.derivative()
-    assert type(d) is PPoly
+    assert isinstance(d, PPoly) and not isinstance(d, ClampedCubicSpline)
+    assert d.c.shape[0] == 3  # a quadratic, not a cubic spline object around it
     np.testing.assert_allclose(d(0.5), s(0.5, 1))
-    assert type(s.antiderivative()) is PPoly
+    np.testing.assert_allclose(d.derivative()(1.5), s(1.5, 2))
+    a = s.antiderivative()
+    assert a.c.shape[0] == 5
+    np.testing.assert_allclose(a(2.0) - a(0.0), s.integrate(0.0, 2.0))
     assert "n=3" in repr(s)
+    for f in (lambda: d(2.5), lambda: a(-0.1), lambda: d.derivative()(3.0),
+              lambda: s.integrate(0.0, 5.0), lambda: d.integrate(-1.0, 1.0)):
+        with pytest.raises(ValueError, match="outside the trajectory's span"):
+            f()
+    # roots and solve stay within the span (the last cubic would cross 0 again later)
+    m = ClampedCubicSpline(np.linspace(0, 2, 11), np.linspace(0, 1, 11) ** 2)
+    assert np.all((m.roots() >= 0) & (m.roots() <= 2))
+    assert np.all((m.solve(0.5) >= 0) & (m.solve(0.5) <= 2))
 
 
 @pytest.mark.parametrize(

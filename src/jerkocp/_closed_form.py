@@ -241,7 +241,7 @@ def _spline_from_projection(t, proj, a1, u, q1, v1, scalar):
     c, _ = _integrate(proj.h, q1, v1, a1, u)
     if scalar:
         c = c[..., 0]
-    return ClampedCubicSpline.construct_fast(c, t, True, 0)
+    return ClampedCubicSpline.construct_fast(c, t, False, 0)
 
 
 def _as_via(via, t, n_dof):
@@ -264,8 +264,8 @@ def _as_via(via, t, n_dof):
         tv = float(tv)
         if not t[0] < tv < t[-1]:
             raise ValueError(
-                f"`via[{k}]` time {tv!r} must lie strictly inside the span "
-                f"({t[0]!r}, {t[-1]!r})."
+                f"`via[{k}]` time {float(tv)!r} must lie strictly inside the span "
+                f"({float(t[0])!r}, {float(t[-1])!r})."
             )
         qv = as_joint_values(n_dof, **{f"via[{k}] position": qv})
         times.append(tv)
@@ -346,7 +346,7 @@ def minimize_jerk(times, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a
             f"the grid's steps differ {ratio:.3g}-fold: the optimum's end conditions come "
             f"out only to {err:.2g} of the motion's scale; use steps within ~1e4 of each "
             "other here")
-    return ClampedCubicSpline.construct_fast(c[..., 0] if jd.scalar else c, t, True, 0)
+    return ClampedCubicSpline.construct_fast(c[..., 0] if jd.scalar else c, t, False, 0)
 
 
 def _end_error(t, last, v):

@@ -236,7 +236,7 @@ class JerkPlanner:
                 coef = self._coef_q.dot(x).reshape(self._coef_shape + (x.shape[1],))
                 if self._coef_offset is not None:
                     coef += self._coef_offset
-                return ClampedCubicSpline.construct_fast(coef, self.times, True, 0)
+                return ClampedCubicSpline.construct_fast(coef, self.times, False, 0)
         args = (q_start, q_end, v_start, v_end)
         if a_start is None and a_end is None:
             width = self._default_width
@@ -258,7 +258,7 @@ class JerkPlanner:
         coef = self._coef_cols[width].dot(x).reshape(self._coef_shape + (x.shape[1],))
         if scalar:
             coef = coef[..., 0]
-        return ClampedCubicSpline.construct_fast(coef, self.times, True, 0)
+        return ClampedCubicSpline.construct_fast(coef, self.times, False, 0)
 
     def nodes(self, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a_end=None, *,
               out=None):

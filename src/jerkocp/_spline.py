@@ -115,14 +115,14 @@ class ClampedCubicSpline(PPoly):
             v0, v1 = v0[0], v1[0]
         h = np.diff(t)
         alpha = solveh_banded(stiffness_banded(h), rhs(h, q, v0, v1), check_finite=False)
-        super().__init__(_coefficients(h, q, alpha), t, extrapolate=True)
+        super().__init__(_coefficients(h, q, alpha), t, extrapolate=False)
 
     @classmethod
     def from_nodes(cls, times, positions, accelerations):
         """Build from node positions and accelerations that already satisfy
         ``K alpha = B`` (no checks, no solve); velocities follow from eq. (2)."""
         c = _coefficients(np.diff(times), positions, accelerations)
-        return cls.construct_fast(c, times, True, 0)
+        return cls.construct_fast(c, times, False, 0)
 
     # -- node values, all derived from the coefficients (no duplicated state) --
     @property
@@ -185,39 +185,69 @@ class ClampedCubicSpline(PPoly):
         (a move that ends at rest would move away again), so a time outside
         ``[t_1, t_n]`` by more than 1e-9 of the span raises ``ValueError`` (clip the
         times to hold the end state: ``s(np.clip(t, *s.x[[0, -1]]))``). Times within
-        that rounding of an end are evaluated at the end.
+        that rounding of an end are evaluated at the end. The same holds for
+        :meth:`derivative`, :meth:`antiderivative` and :meth:`integrate`; ``roots``
+        and ``solve`` look within the span.
         """
-        xa = np.asarray(x, dtype=float)
-        lo, hi = self.x[0], self.x[-1]
-        if xa.size:
-            tol = 1e-9 * (hi - lo)
-            bad = ~((xa >= lo - tol) & (xa <= hi + tol))
-            if np.any(bad):
-                first = float(xa[bad].flat[0])
-                raise ValueError(
-                    f"`x` = {first:g} lies outside the trajectory's span [{lo:g}, {hi:g}] "
-                    "s: a trajectory is not extrapolated (clip the times to hold the "
-                    "end state).")
-            if np.any((xa < lo) | (xa > hi)):
-                xa = np.clip(xa, lo, hi)
-            x = xa
-        return super().__call__(x, nu, extrapolate)
+        return PPoly.__call__(self, _inside(self, x, "x"), nu, False)
+
+    def integrate(self, a, b, extrapolate=None):
+        """The integral from ``a`` to ``b`` (both within the span)."""
+        a, b = (float(_inside(self, v, n)) for v, n in ((a, "a"), (b, "b")))
+        return PPoly.integrate(self, a, b, False)
 
     # PPoly's derivative/antiderivative would build this class around a polynomial of
-    # another degree; return plain PPoly objects instead.
+    # another degree; return plain piecewise polynomials, bounded to the span likewise.
     def derivative(self, nu=1):
-        p = PPoly.construct_fast(self.c, self.x, self.extrapolate, self.axis)
-        return p.derivative(nu)
+        return SpanPPoly.construct_fast(self.c, self.x, False, self.axis).derivative(nu)
 
     def antiderivative(self, nu=1):
-        p = PPoly.construct_fast(self.c, self.x, self.extrapolate, self.axis)
-        return p.antiderivative(nu)
+        return SpanPPoly.construct_fast(self.c, self.x, False, self.axis).antiderivative(nu)
 
     def __repr__(self):
         shape = "" if self.n_dof == 1 and self.c.ndim == 2 else f", n_dof={self.n_dof}"
         return (
             f"ClampedCubicSpline(n={self.x.size}, t=[{self.x[0]:g}, {self.x[-1]:g}]{shape})"
         )
+
+
+def _inside(pp, x, name):
+    """``x`` as an array clipped to the span of ``pp``; ``ValueError`` naming ``name``
+    when it lies outside by more than 1e-9 of the span (or is not a number)."""
+    xa = np.asarray(x, dtype=float)
+    lo, hi = pp.x[0], pp.x[-1]
+    if xa.size:
+        tol = 1e-9 * (hi - lo)
+        bad = ~((xa >= lo - tol) & (xa <= hi + tol))
+        if np.any(bad):
+            first = float(xa[bad].flat[0])
+            raise ValueError(
+                f"`{name}` = {first!r} lies outside the trajectory's span [{float(lo)!r}, "
+                f"{float(hi)!r}] s: a trajectory is not extrapolated (clip the times to "
+                "hold the end state).")
+        if np.any((xa < lo) | (xa > hi)):
+            xa = np.clip(xa, lo, hi)
+    return xa
+
+
+class SpanPPoly(PPoly):
+    """A ``PPoly`` (a trajectory's derivative or antiderivative) that, like the
+    trajectory, is evaluated and integrated within its span only."""
+
+    def __call__(self, x, nu=0, extrapolate=None):
+        return PPoly.__call__(self, _inside(self, x, "x"), nu, False)
+
+    def integrate(self, a, b, extrapolate=None):
+        a, b = (float(_inside(self, v, n)) for v, n in ((a, "a"), (b, "b")))
+        return PPoly.integrate(self, a, b, False)
+
+    def derivative(self, nu=1):
+        p = PPoly.derivative(self, nu)
+        return SpanPPoly.construct_fast(p.c, p.x, False, p.axis)
+
+    def antiderivative(self, nu=1):
+        p = PPoly.antiderivative(self, nu)
+        return SpanPPoly.construct_fast(p.c, p.x, False, p.axis)
 
 
 def _falling(j: int, k: int) -> float:

@@ -56,10 +56,25 @@ def as_times(times, name: str = "times") -> np.ndarray:
     if np.any(h <= 0.0):
         i = int(np.argmax(h <= 0.0))
         raise ValueError(
-            f"`{name}` must be strictly increasing (entry {i + 1} = {t[i + 1]!r} "
-            f"follows {t[i]!r})."
+            f"`{name}` must be strictly increasing (entry {i + 1} = {float(t[i + 1])!r} "
+            f"follows {float(t[i])!r})."
         )
+    span = t[-1] - t[0]
+    if not np.isfinite(span) or span > MAX_SPAN:
+        raise ValueError(f"`{name}` spans {float(span):g} s, beyond the {MAX_SPAN:g} s the "
+                         "spline's powers of time can hold.")
+    if h.min() < MIN_STEP:
+        raise ValueError(f"`{name}` has a step of {float(h.min()):g} s, below the {MIN_STEP:g} "
+                         "s whose cubes a float still holds.")
     return t
+
+
+#: the longest span and the shortest step of a time grid (the spline works with h^5
+#: and 1/h^3: beyond these they overflow or lose every digit)
+MAX_SPAN = 1e60
+MIN_STEP = 1e-60
+#: the largest magnitude of a boundary value (the jerk integral holds its square)
+MAX_VALUE = 1e150
 
 
 class JointData:
@@ -81,6 +96,11 @@ class JointData:
         self.scalar = scalar
 
 
+def _too_large(name, value):
+    raise ValueError(f"`{name}` = {float(value):g} exceeds {MAX_VALUE:g} in magnitude: the "
+                     "jerk integral (its square over a time to the fifth) would overflow.")
+
+
 def as_joint_values(n_dof: int | None = None, n_dof_name: str = "the other inputs",
                     **named) -> JointData:
     """Normalise scalar or per-joint boundary values to arrays of one joint count.
@@ -93,6 +113,8 @@ def as_joint_values(n_dof: int | None = None, n_dof_name: str = "the other input
     counts = {}
     for name, value in named.items():
         if value is None:
+            if not name.startswith("a_"):  # only accelerations may be left free
+                raise TypeError(f"`{name}` must be numeric, not None.")
             arrays[name] = None
             continue
         if type(value) is float or type(value) is int:  # the common case, fast
@@ -100,6 +122,8 @@ def as_joint_values(n_dof: int | None = None, n_dof_name: str = "the other input
                 raise ValueError(f"`{name}` is too large for a float (above 1.8e308).")
             if not math.isfinite(value):
                 raise ValueError(f"`{name}` must contain only finite values.")
+            if abs(value) > MAX_VALUE:
+                _too_large(name, value)
             arrays[name] = np.array(float(value))
             continue
         arr = as_array(value, name)
@@ -109,6 +133,8 @@ def as_joint_values(n_dof: int | None = None, n_dof_name: str = "the other input
                 f"got shape {arr.shape}."
             )
         _require_finite(arr, name)
+        if arr.size and np.abs(arr).max() > MAX_VALUE:
+            _too_large(name, np.abs(arr).max())
         arrays[name] = arr
         if arr.ndim == 1:
             counts[name] = arr.size

@@ -532,7 +532,7 @@ class Formulation:
         self._joins = self._join_residuals(q, v, a, u, d)
         if self._scalar:
             c = c[..., 0]
-        return ClampedCubicSpline.construct_fast(np.ascontiguousarray(c), t, True, 0)
+        return ClampedCubicSpline.construct_fast(np.ascontiguousarray(c), t, False, 0)
 
     @staticmethod
     def _join_residuals(q, v, a, u, d):

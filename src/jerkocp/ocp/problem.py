@@ -131,7 +131,8 @@ class JerkProblem(Formulation):
             j = int(np.argmin(gap))
             if gap[j] < 1e-9 * (t[-1] - t[0]):
                 raise ValueError(
-                    f"`via` times {pts[j]!r} and {pts[j + 1]!r} are {gap[j]:.3g} s apart: "
+                    f"`via` times {float(pts[j])!r} and {float(pts[j + 1])!r} are "
+                    f"{gap[j]:.3g} s apart: "
                     "closer than 1e-9 of the span, they are one condition twice (merge them "
                     "or move them apart).")
 

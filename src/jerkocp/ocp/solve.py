@@ -167,11 +167,15 @@ class Solution:
         if self.dynamics is None:
             raise ValueError("this problem has no `robot`: torques are not defined.")
         t = np.atleast_1d(as_array(t, "t"))
+        if t.ndim != 1:
+            raise ValueError(f"`t` must be a scalar or one-dimensional, got shape {t.shape}.")
         lo, hi = self.times[0], self.times[-1]
-        outside = (t < lo - 1e-9 * (hi - lo)) | (t > hi + 1e-9 * (hi - lo))
+        outside = ~((t >= lo - 1e-9 * (hi - lo)) & (t <= hi + 1e-9 * (hi - lo)))
         if np.any(outside):
-            raise ValueError(f"`t` = {float(t[outside][0]):g} lies outside the trajectory's "
-                             f"span [{lo:g}, {hi:g}] s: torques are not extrapolated.")
+            raise ValueError(f"`t` = {float(t[outside][0])!r} lies outside the trajectory's "
+                             f"span [{float(lo)!r}, {float(hi)!r}] s: torques are not "
+                             "extrapolated.")
+        t = np.clip(t, lo, hi)
         return torque_along(self.dynamics, self.trajectory, t)
 
     def __repr__(self):
