@@ -394,6 +394,8 @@ CLI_BAD = [
     (["--out", "{d}/o.csv", "--workers", "2"], r"`--workers` needs `--out-dir`$"),
     (["{d}/p1.yaml", "--out", "{d}/o.csv"], r"`--out` takes one problem, got 2"),
     (["{d}/sub/p0.yaml", "--out-dir", "{d}/o"], r"would both be written to .*p0.csv"),
+    (["{d}/p0.yaml", "--out-dir", "{d}/o"], r"`problem`: .*p0.yaml is given twice$"),
+    (["{d}/./p0.yaml", "--out-dir", "{d}/o"], r"`problem`: .*p0.yaml is given twice$"),
 ]
 
 

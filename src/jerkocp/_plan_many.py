@@ -112,7 +112,9 @@ def _check_args(args):
     targets = {}
     for name in args.problem:
         target = out_dir / f"{Path(name).stem}.{fmt}"
-        if target in targets and os.path.abspath(targets[target]) != os.path.abspath(name):
+        if target in targets:
+            if os.path.realpath(targets[target]) == os.path.realpath(name):
+                raise CommandError(f"`problem`: {name} is given twice")
             raise CommandError(f"`problem`: {targets[target]} and {name} would both be "
                                f"written to {target} (rename one)")
         targets[target] = name
