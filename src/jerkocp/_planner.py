@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -341,5 +342,18 @@ class JerkPlanner:
     def empty_nodes(self, shape):
         """A reusable output buffer for :meth:`nodes` on boundary data of ``shape``
         (``(..., n_dof)``, the broadcast shape of the inputs)."""
-        shape = (shape,) if isinstance(shape, int) else tuple(shape)
-        return np.empty(shape + (2 * self.times.size,))
+        try:
+            shape = (operator.index(shape),) if np.ndim(shape) == 0 else \
+                tuple(operator.index(k) for k in shape)
+        except TypeError:
+            raise TypeError(f"`shape` must be an int or a tuple of ints, got {shape!r}.") \
+                from None
+        if any(k < 0 for k in shape):
+            raise ValueError(f"`shape` must not have negative entries, got {shape}.")
+        full = shape + (2 * self.times.size,)
+        try:
+            return np.empty(full)
+        except MemoryError:
+            size = 8.0 * math.prod(full)
+            raise MemoryError(f"`shape` {shape} needs {size / 2**30:.3g} GiB for the node "
+                              "values of this grid.") from None
