@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 import jerkocp as jk
+from jerkocp.ocp.solvers import BUILT
 from jerkocp.paper.demo import APPENDIX_MOTION
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
@@ -45,6 +46,7 @@ def by_kind(quick=False):
     for kind, lim in KINDS.items():
         for n in ns:
             t = np.linspace(0.0, 2.0, n)
+            BUILT.clear()  # from scratch: not the solver an earlier benchmark built
             t0 = time.perf_counter()
             prob = jk.JerkProblem(t, 0.2, 0.8, limits=jk.Limits(**lim))
             sol = prob.solve()
@@ -88,6 +90,7 @@ def torque_cases(quick=False):
                       [0.0, -1.2, 1.0, -0.5, 0.3, 0.0], [1.5, -0.4, 0.2, -1.5, -0.8, 1.0],
                       jk.Limits.from_model(ur5, max_torque=[5.5, 150, 150, 0.49, 0.57, 28])))
     for name, model, t, q0, q1, lim in cases:
+        BUILT.clear()
         t0 = time.perf_counter()
         prob = jk.JerkProblem(t, q0, q1, robot=model, limits=lim, a_start=0.0, a_end=0.0)
         sol = prob.solve()
