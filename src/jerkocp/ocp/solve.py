@@ -254,7 +254,9 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
             raise KeyboardInterrupt
         try:
             status = raise_for_status(spec, stats)
-        except InfeasibleError as exc:
+        except (InfeasibleError, SolverError) as exc:
+            if isinstance(exc, SolverError) and not spec.capped_restoration:
+                raise
             if not problem.feasible_start(settings):
                 raise
             # a local verdict: the first guess meets every limit, so the problem has a

@@ -75,15 +75,22 @@ def c_output_silenced(enabled=True):
                 os.close(copy)
             os.close(devnull)
 _IPOPT_INFEASIBLE = {"Infeasible_Problem_Detected"}
-#: Ipopt's options for the retries of a problem known to be feasible that Ipopt reported
-#: infeasible (a local verdict of its restoration phase on a nonconvex problem: free
-#: durations between waypoints): a small first barrier parameter (the start is
-#: feasible, so little centring is needed), Mehrotra's adaptive rule, Ipopt's default
-#: first barrier parameter, then both; a strategy the failed solve used is skipped
-RETRIES = ({"mu_init": 1e-3}, {"mu_strategy": "adaptive"}, {"mu_init": 0.1},
-           {"mu_init": 1e-3, "mu_strategy": "adaptive"})
+#: the restoration-phase iterations of an attempt that a retry can follow: when a start
+#: that meets every limit sends Ipopt into its restoration phase, it seldom comes back,
+#: and an uncapped phase takes seconds to give up
+RESTO_CAP = 30
+#: Ipopt's options for the attempts at a problem known to be feasible (its first guess
+#: meets every limit) after one was reported infeasible, or stopped in a capped
+#: restoration phase (a local verdict on a nonconvex problem: free durations between
+#: waypoints): a small first barrier parameter (the start is feasible, so little
+#: centring is needed), Ipopt's default one, Mehrotra's adaptive rule, each with the
+#: restoration phase capped, then uncapped; a strategy already tried is skipped
+RETRIES = ({"mu_init": 1e-3, "resto.max_iter": RESTO_CAP},
+           {"mu_init": 0.1, "resto.max_iter": RESTO_CAP},
+           {"mu_strategy": "adaptive", "resto.max_iter": RESTO_CAP},
+           {"mu_init": 0.1}, {"mu_init": 1e-3, "mu_strategy": "adaptive"})
 #: Ipopt's defaults of the options the retries vary
-_BARRIER_DEFAULTS = {"mu_init": 0.1, "mu_strategy": "monotone"}
+_BARRIER_DEFAULTS = {"mu_init": 0.1, "mu_strategy": "monotone", "resto.max_iter": None}
 
 
 #: the problems are solved in scaled units (time by the duration, each joint by its
@@ -202,6 +209,11 @@ class SolverSpec:
         if attempt > len(ladder):
             return None
         return SolverSpec(self.name, self.given, self.verbose, {**base, **ladder[attempt - 1]})
+
+    @property
+    def capped_restoration(self):
+        """Whether the library capped Ipopt's restoration phase (a retry may follow)."""
+        return "resto.max_iter" in self.options and "resto.max_iter" not in self.given
 
     def build(self, problem, is_qp):
         """An ``nlpsol`` (Ipopt) or ``qpsol`` (a QP plugin) for the problem dict."""

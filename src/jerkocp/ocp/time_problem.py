@@ -25,7 +25,7 @@ from .check import Evaluation
 from .constraints import Precheck
 from .formulation import Formulation, Scaling, scale_positions
 from .solve import deprecated_settings, solve_checked, split_settings
-from .solvers import SolverSpec
+from .solvers import RETRIES, SolverSpec
 from .transcription import FREE
 
 __all__ = ["TimeJerkProblem", "WaypointProblem", "spline_through"]
@@ -405,6 +405,6 @@ class TimeJerkProblem(WaypointProblem):
         # from a first guess that meets every limit little centring is needed: a small
         # first barrier parameter avoids Ipopt's detours into its restoration phase,
         # which on free durations can end in a false "infeasible" (see solve_checked)
-        defaults = {"mu_init": 1e-3} if self.feasible_start(settings) else {}
+        defaults = dict(RETRIES[0]) if self.feasible_start(settings) else {}
         spec = SolverSpec("ipopt", options, verbose, defaults)
         return solve_checked(self, spec, settings)
