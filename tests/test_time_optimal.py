@@ -178,3 +178,16 @@ def test_min_duration_of_a_feasible_grid():
     assert 2.5 < T < 5.0  # at least dq / v_max
     sol = jk.JerkProblem(t * T / 5.0 * (1 + 1e-4), 0.0, 1.0, limits=lim).solve()
     assert sol.check.ratios["velocity"] > 0.999 or sol.check.ratios["acceleration"] > 0.999
+
+
+def test_over_determined_waypoint_problems_are_refused_before_solving():
+    """One interval per segment with both end accelerations fixed leaves fewer free
+    variables than conditions: a ValueError that says so, not the solver's
+    'infeasible' (and no CasADi warning)."""
+    lim = Limits(max_velocity=1.0, max_acceleration=5.0, max_jerk=50.0)
+    wp = [[0, 0], [0.5, 0.3], [1.2, -0.2], [1.0, 0.5]]
+    with pytest.raises(ValueError, match="18 conditions for 17 free variables; raise "
+                                         "`subdivisions`"):
+        jk.time_optimal(wp, limits=lim, subdivisions=1)
+    sol = jk.time_optimal(wp, limits=lim, subdivisions=2)
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)

@@ -345,6 +345,20 @@ class Formulation:
                 return None
         return Refinement((idx, fr), hull) if added else None
 
+    def _refuse_overdetermined(self, tr, user_rows):
+        """``ValueError`` before any solver is built when the equality conditions
+        outnumber the free variables (the solver would call the problem infeasible)."""
+        inputs = self.numbers(Unbuilt(tr, user_rows), self._settings).inputs
+        free = int(np.sum(inputs["lbx"] < inputs["ubx"]))
+        equal = int(np.sum(inputs["lbg"] == inputs["ubg"]))
+        if equal > free:
+            raise ValueError(f"the boundary values, fixed accelerations and via points or "
+                             f"waypoints over-determine the problem: {equal} conditions "
+                             f"for {free} free variables; {self._more_freedom()}.")
+
+    def _more_freedom(self):
+        return "add nodes to `times`, or free `a_start` / `a_end`"
+
     def _dynamics_digest(self):
         if self._digest is None:
             self._digest = "" if self._rnea is None else hashlib.sha256(
@@ -369,6 +383,7 @@ class Formulation:
 
     def _build(self, spec, hull, ref):
         tr, f, user_rows, torque_kind = self._transcribe(hull, ref, spec.nlp)
+        self._refuse_overdetermined(tr, user_rows)
         rest = list(tr.blocks)
         built = None
         if torque_kind is not None:

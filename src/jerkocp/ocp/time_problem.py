@@ -269,6 +269,9 @@ class WaypointProblem(Formulation):
     def _guess(self, settings, sc):
         return self._through(self._guess_durations())
 
+    def _more_freedom(self):
+        return "raise `subdivisions`, or free `a_start` / `a_end`"
+
     def feasible_start(self, settings):
         """The first guess passes every waypoint; it is a certificate of feasibility when
         it also meets the fixed end accelerations and, on its true peaks, every limit
