@@ -417,6 +417,7 @@ def exact_optimum(t, q0, q1, v0, v1, a0=None, a1=None):
 @example(case=explicit([0.0, 2e-5, 1e-3, 1.0], 0.0, 1.0, a_end=0.0))
 @example(case=explicit([0.0, 0.99976673, 0.99999, 1.0], 0.0, 0.0, a_start=0.001))
 @example(case=explicit([0.0, 0.999001, 1.0], 0.0, 0.0, v_end=1.0, a_start=1.0))
+@example(case=explicit([0.0, 9.9999e-06, 1.0], 0.0, 0.0, a_end=1.0))  # square, ratio 1e5
 def test_minimize_jerk_equals_the_exact_optimum_on_small_grids(case):
     """On grids of 3 to 6 nodes the closed form's J equals the exact rational optimum of
     eqs. (7)-(31) of the same floating-point data, to 1e-9."""

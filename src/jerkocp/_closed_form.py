@@ -172,7 +172,10 @@ class _Projection:
             # as many unknowns (the jerks and alpha_1) as conditions: a square solve
             A = np.c_[self.M * self.hn, self.g]
             with np.errstate(all="ignore"):
-                sol = np.linalg.lstsq(A, r, rcond=None)[0]
+                try:  # LU with pivoting: more digits than least squares on graded grids
+                    sol = np.linalg.solve(A, r)
+                except np.linalg.LinAlgError:
+                    sol = np.linalg.lstsq(A, r, rcond=None)[0]
                 res = A @ sol - r
             if not np.all(np.isfinite(res)):
                 res = np.full_like(res, np.inf)
