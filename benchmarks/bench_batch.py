@@ -136,6 +136,15 @@ def run(quick=False):
             t0 = time.perf_counter()
             client.gather(client.map(abs, range(-noop, 0), pure=False))
             res["dask_task"] = (time.perf_counter() - t0) / noop
+            # Dask's own round trip for a task as long as a solve that is not ours
+            # (a sleep): what any work of that length pays, one task at a time
+            dur = res["ovh_dask"]["worker"]
+            rows = []
+            for _ in range(4 if quick else 12):
+                t0 = time.perf_counter()
+                client.submit(time.sleep, dur, pure=False).result()
+                rows.append(time.perf_counter() - t0 - dur)
+            res["dask_sleep"] = statistics.median(rows)
     res["load_after"] = os.getloadavg()
     return res
 
@@ -188,8 +197,11 @@ def markdown(res) -> str:
             f"{fmt_time(res['ship'])} to make in the caller), the robot once per worker "
             f"({res['robot'] / 1e3:.0f} kB: CasADi's serialization of its inverse dynamics "
             f"and the pickled model), {res['result'] / 1e3:.1f} kB per result."
-            + (f" A no-op Dask task costs {fmt_time(res['dask_task'])} on this cluster."
-               if res.get("dask_task") else ""), ""]
+            + (f" A no-op Dask task costs {fmt_time(res['dask_task'])} on this cluster, "
+               f"and a task that sleeps as long as a solve "
+               f"{fmt_time(res['dask_sleep'])} more than its sleep, one at a time: Dask's "
+               "own latency, which the Dask overhead above includes (in a batch, tasks "
+               "overlap it)." if res.get("dask_task") else ""), ""]
     rows = []
     for machines in (1, 2, 4, 16, 64, 256):
         got, workers_cap, caller_cap = _throughput(res, machines)
