@@ -132,6 +132,20 @@ def run(quick=False):
 
             res["ovh_dask"] = _overhead(dsubmit, shipped, lambda k: robots[f"r-{k}"],
                                         4 if quick else 12)
+            # as solve_many sends them: several problems per task (batch.DASK_CHUNK at
+            # most, a few tasks per worker), Dask's latency shared among them
+            k = max(1, min(batch.DASK_CHUNK, count // 8))
+            rows = []
+            for j in range(0, min(len(shipped), (2 if quick else 4) * k), k):
+                tasks = [(d, robots[f"r-{key}"] if key else None, {}, batch.versions())
+                         for d, key in shipped[j:j + k]]
+                t0 = time.perf_counter()
+                outs = client.submit(batch.run_tasks, tasks, pure=False).result()
+                rows.append((time.perf_counter() - t0, sum(o[2] for o in outs)))
+            rt = statistics.median(r[0] for r in rows) / k
+            w = statistics.median(r[1] for r in rows) / k
+            res["ovh_dask_chunk"] = {"round_trip": rt, "worker": w, "overhead": rt - w,
+                                     "fraction": (rt - w) / w, "k": k}
             noop = 50 if quick else 400
             t0 = time.perf_counter()
             client.gather(client.map(abs, range(-noop, 0), pure=False))
@@ -153,7 +167,7 @@ def _throughput(res, machines, workers=2):
     """Problems per second on ``machines`` with ``workers`` each: every worker spends a
     solve and the measured dispatch overhead per problem; the caller pickles each
     problem and the scheduler handles one task at a time, which caps the total."""
-    ovh = res["ovh_dask"] if res.get("dask") else res["ovh_proc"]
+    ovh = res["ovh_dask_chunk"] if res.get("dask") else res["ovh_proc"]
     per_worker = 1.0 / (ovh["worker"] + ovh["overhead"])
     caller = 1.0 / (res["ship"] + res.get("dask_task", 0.0))
     return min(machines * workers * per_worker, caller), machines * workers * per_worker, caller
@@ -187,6 +201,9 @@ def markdown(res) -> str:
     ovr = [["local process (1 worker)", res["ovh_proc"]]]
     if res.get("dask"):
         ovr.append(["Dask worker", res["ovh_dask"]])
+        ch = res["ovh_dask_chunk"]
+        ovr.append([f"Dask worker, {ch['k']} problems per task (as `solve_many` sends "
+                    "them), per problem", ch])
     out += ["Per-problem overhead, one problem at a time: the caller's round trip minus the "
             "worker's own time (unpickling the problem, solving, checking):", "",
             md_table(["executor", "round trip", "worker", "overhead", "overhead / solve"],

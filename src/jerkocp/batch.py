@@ -12,7 +12,9 @@ solvers (:data:`jerkocp.ocp.solvers.BUILT`, keyed by structure: grid, limit kind
 fixed values, robot, solver and options), so problems of one structure are built once
 per worker and then only re-solved with their numbers; the compiled torque kernels are
 cached on each machine's disk (:mod:`jerkocp._native.compile`) and compiled once per
-machine. The result of a member is the same, to the bit, as ``problem.solve(...)`` in
+machine. On Dask a task carries up to :data:`DASK_CHUNK` problems (a few tasks per
+worker), so that Dask's own latency per task, a few milliseconds, is shared among
+them. The result of a member is the same, to the bit, as ``problem.solve(...)`` in
 the calling process (the workers must run the same versions of jerkocp, CasADi, numpy
 and Pinocchio; a worker that does not refuses the task).
 """
@@ -247,6 +249,17 @@ def run_task(data, robot, options, caller_versions):
     return True, sol, time.perf_counter() - t0, _where()
 
 
+def run_tasks(tasks):
+    """:func:`run_task` on each of ``tasks`` (argument tuples) in turn: one executor task
+    for several problems, where an executor's own latency per task would cost more than
+    the problems' pickling (Dask)."""
+    return [run_task(*args) for args in tasks]
+
+
+#: the most problems one Dask task carries (progress and cancellation stay fine-grained)
+DASK_CHUNK = 8
+
+
 # --- executors ------------------------------------------------------------------------
 
 def worker_count():
@@ -310,8 +323,11 @@ class _FuturesBackend:
             return key  # our own workers installed every record when they started
         return self.records[key]
 
-    def submit(self, i, args):
-        return self.executor.submit(run_task, *args)
+    def chunk_size(self, n):
+        return 1
+
+    def submit(self, indices, tasks):
+        return self.executor.submit(run_tasks, tasks)
 
     def as_completed(self, futures):
         return cf.as_completed(futures)
@@ -344,8 +360,8 @@ def _abort(pool):
 
 
 class _DaskBackend:
-    """A ``dask.distributed.Client``: robots scattered to every worker once, one task
-    per problem."""
+    """A ``dask.distributed.Client``: robots scattered to every worker once; a few
+    problems per task (:meth:`chunk_size`)."""
 
     def __init__(self, client, records, batch):
         self.client = client
@@ -359,9 +375,19 @@ class _DaskBackend:
     def robot_arg(self, key):
         return None if key is None else self.robots[key]
 
-    def submit(self, i, args):
-        return self.client.submit(run_task, *args, pure=False,
-                                  key=f"jerkocp-solve-{self.batch}-{i}")
+    def chunk_size(self, n):
+        """Problems per task: a few tasks per worker, so that Dask's latency per task
+        (a few ms: the scheduler hands a worker its next task when one finishes) is
+        spread over several solves."""
+        try:
+            workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        except Exception:  # noqa: BLE001 - an unusual client: one problem per task
+            return 1
+        return max(1, min(DASK_CHUNK, n // (4 * workers)))
+
+    def submit(self, indices, tasks):
+        return self.client.submit(run_tasks, tasks, pure=False,
+                                  key=f"jerkocp-solve-{self.batch}-{indices[0]}")
 
     def as_completed(self, futures):
         from distributed import as_completed
@@ -516,28 +542,33 @@ def solve_many(problems, *, executor=None, errors="raise", progress=False, **sol
     index = {}
     pending = set()
     try:
-        for i, ((data, key), (_, opts)) in enumerate(zip(shipped, members, strict=True)):
-            args = (data, backend.robot_arg(key), {**solve_options, **opts}, caller)
-            fut = backend.submit(i, args)
-            index[fut] = i
+        jobs = [(i, (data, backend.robot_arg(key), {**solve_options, **opts}, caller))
+                for i, ((data, key), (_, opts)) in enumerate(zip(shipped, members,
+                                                                  strict=True))]
+        size = backend.chunk_size(len(jobs))
+        for start in range(0, len(jobs), size):
+            group = jobs[start:start + size]
+            fut = backend.submit([i for i, _ in group], [args for _, args in group])
+            index[fut] = [i for i, _ in group]
             pending.add(fut)
         for fut in backend.as_completed(list(index)):
             pending.discard(fut)
-            i = index[fut]
+            done = index[fut]
             try:
-                ok, value, _, _ = fut.result()
-            except Exception as exc:  # run_task returns the member's own failures
-                unfinished = sorted(index[f] for f in pending) + [i]
-                raise BatchError(_infrastructure_message(exc, i, sorted(unfinished),
+                outs = fut.result()
+            except Exception as exc:  # run_task returns the members' own failures
+                unfinished = sorted([j for f in pending for j in index[f]] + done)
+                raise BatchError(_infrastructure_message(exc, done[0], unfinished,
                                                          len(members)),
-                                 results, sorted(unfinished)) from exc
-            bar.update(failed=0 if ok else 1)
-            if not ok and errors == "raise":
-                raise _note(value, i)
-            problem = members[i][0]
-            if ok and problem.dynamics is not None:
-                value = dataclasses.replace(value, dynamics=problem.dynamics)
-            results[i] = value
+                                 results, unfinished) from exc
+            for i, (ok, value, _, _) in zip(done, outs, strict=True):
+                bar.update(failed=0 if ok else 1)
+                if not ok and errors == "raise":
+                    raise _note(value, i)
+                problem = members[i][0]
+                if ok and problem.dynamics is not None:
+                    value = dataclasses.replace(value, dynamics=problem.dynamics)
+                results[i] = value
     except BaseException:
         backend.cancel(pending)
         raise
