@@ -84,6 +84,14 @@ def test_derivative_is_a_ppoly_bounded_to_the_span():
     m = ClampedCubicSpline(np.linspace(0, 2, 11), np.linspace(0, 1, 11) ** 2)
     assert np.all((m.roots() >= 0) & (m.roots() <= 2))
     assert np.all((m.solve(0.5) >= 0) & (m.solve(0.5) <= 2))
+    s2 = ClampedCubicSpline(np.linspace(0, 2, 11), np.linspace(0.2, 0.8, 11))
+    # asking for extrapolation changes nothing (the last cubic crosses 0 at 3.37 s)
+    for got in (s2.roots(extrapolate=True), s2.solve(-5.0, extrapolate=True),
+                s2.derivative().solve(-5.0, extrapolate=True),
+                s2.antiderivative().roots(extrapolate=True)):
+        assert np.all((got >= 0) & (got <= 2))
+    with pytest.raises(TypeError, match="not extended in place"):
+        s2.extend(np.zeros((4, 1)), np.array([3.0]))
 
 
 @pytest.mark.parametrize(

@@ -111,3 +111,20 @@ def test_free_durations_are_never_reported_infeasible(time_weight):
     sol = jk.TimeJerkProblem(wp, time_weight=time_weight, limits=lim).solve()
     np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)
     assert max(sol.check.ratios[k] for k in ("velocity", "acceleration", "jerk")) <= 1 + 1e-6
+
+
+def test_ipopt_infeasible_on_free_durations_is_not_a_proof():
+    """A fixed start acceleration with one interval per segment: Ipopt calls it
+    infeasible, yet durations exist that meet it (h = 4 x [1.7033, 1.7988, 0.6991]
+    solves from initial_times). On free durations that verdict is local: a SolverError
+    that says so, never an InfeasibleError."""
+    W = np.array([0.085, -0.379, -0.876, 0.205])
+    lim = jk.Limits(max_velocity=1.0, max_acceleration=3.0, max_jerk=30.0)
+    with pytest.raises(jk.SolverError, match="local verdict, not a proof") as info:
+        jk.TimeJerkProblem(W, time_weight=1.0, limits=lim, a_start=0.0).solve()
+    assert not isinstance(info.value, jk.InfeasibleError)
+    t = np.r_[0.0, np.cumsum(4 * np.array([1.7033, 1.7988, 0.6991]))]
+    sol = jk.TimeJerkProblem(W, time_weight=1.0, limits=lim, a_start=0.0,
+                             initial_times=t).solve()
+    assert abs(float(sol.trajectory(0.0, 2))) <= 1e-8
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), W, atol=1e-8)

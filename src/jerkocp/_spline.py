@@ -196,6 +196,20 @@ class ClampedCubicSpline(PPoly):
         a, b = (float(_inside(self, v, n)) for v, n in ((a, "a"), (b, "b")))
         return PPoly.integrate(self, a, b, False)
 
+    def roots(self, discontinuity=True, extrapolate=None):
+        """The times in the span where the trajectory is 0 (``extrapolate`` is
+        ignored: a trajectory is not extrapolated). Like ``PPoly.roots``, an interval
+        on which it is identically zero gives its start followed by ``nan``."""
+        return PPoly.roots(self, discontinuity, False)
+
+    def solve(self, y=0.0, discontinuity=True, extrapolate=None):
+        """The times in the span where the trajectory equals ``y`` (``extrapolate`` is
+        ignored)."""
+        return PPoly.solve(self, y, discontinuity, False)
+
+    def extend(self, c, x):
+        raise TypeError("a trajectory is not extended in place: build a new one.")
+
     # PPoly's derivative/antiderivative would build this class around a polynomial of
     # another degree; return plain piecewise polynomials, bounded to the span likewise.
     def derivative(self, nu=1):
@@ -240,6 +254,15 @@ class SpanPPoly(PPoly):
     def integrate(self, a, b, extrapolate=None):
         a, b = (float(_inside(self, v, n)) for v, n in ((a, "a"), (b, "b")))
         return PPoly.integrate(self, a, b, False)
+
+    def roots(self, discontinuity=True, extrapolate=None):
+        return PPoly.roots(self, discontinuity, False)
+
+    def solve(self, y=0.0, discontinuity=True, extrapolate=None):
+        return PPoly.solve(self, y, discontinuity, False)
+
+    def extend(self, c, x):
+        raise TypeError("a trajectory's derivative is not extended in place.")
 
     def derivative(self, nu=1):
         p = PPoly.derivative(self, nu)

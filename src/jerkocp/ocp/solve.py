@@ -18,6 +18,7 @@ from ..dynamics import torque_along
 from ..exceptions import InfeasibleError, SolverError
 from .check import RTOL, LimitCheck
 from .solvers import raise_for_status, solver_errors
+from .transcription import FREE
 
 __all__ = ["Solution", "SolveSettings", "solve_checked", "SETTINGS"]
 
@@ -257,18 +258,22 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         except (InfeasibleError, SolverError) as exc:
             if isinstance(exc, SolverError) and not spec.capped_restoration:
                 raise
-            if not problem.feasible_start(settings):
+            certain = problem.feasible_start(settings)
+            if not (certain or problem.timing == FREE):
                 raise
-            # a local verdict: the first guess meets every limit, so the problem has a
-            # solution; try other barrier strategies from the same start
+            # a local verdict: the first guess meets every limit (the problem has a
+            # solution), or the durations are free (a nonconvex problem, on which
+            # Ipopt's "infeasible" proves nothing): try other barrier strategies
             retries += 1
             spec2 = spec.retry(retries)
             if spec2 is None:
+                why = ("although its first guess meets every limit" if certain else
+                       "which on free durations is a local verdict, not a proof that none "
+                       "exists")
                 raise SolverError(
-                    "Ipopt reported the problem infeasible from every start tried, although "
-                    "its first guess meets every limit (a local verdict on a nonconvex "
-                    "problem): try other `initial_times` or solver options",
-                    status=exc.status, stats=exc.stats) from None
+                    f"Ipopt found no solution from any start tried, {why}: give "
+                    "`initial_times`, raise `subdivisions`, free an end acceleration or "
+                    "try other solver options", status=exc.status, stats=exc.stats) from None
             spec = spec2
             continue
         x = np.asarray(res["x"]).ravel()
