@@ -128,3 +128,17 @@ def test_ipopt_infeasible_on_free_durations_is_not_a_proof():
                              initial_times=t).solve()
     assert abs(float(sol.trajectory(0.0, 2))) <= 1e-8
     np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), W, atol=1e-8)
+
+
+@pytest.mark.parametrize("waypoints, time_weight", [
+    ([0.0, 0.5, 0.5], 1.0), ([0.0, 1.0, 1.0, 2.0], 1.0), ([0.0, 1.0, 1.0, 2.0], 1e-3),
+    ([[0.0, 0.0], [1.0, 1.0], [1.0, 1.0], [0.0, 2.0]], 1.0)])
+def test_repeated_waypoints(waypoints, time_weight):
+    """A segment between two equal waypoints still turns the motion round: its first
+    guess is a fifth of a typical segment, not a vanishing one (these ended in a
+    SolverError)."""
+    lim = jk.Limits(max_velocity=1.0, max_acceleration=3.0, max_jerk=30.0)
+    sol = jk.TimeJerkProblem(waypoints, time_weight=time_weight, limits=lim).solve()
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), waypoints, atol=1e-8)
+    assert np.all(np.diff(sol.waypoint_times) > 0)
+    assert max(sol.check.ratios[k] for k in ("velocity", "acceleration", "jerk")) <= 1 + 1e-6

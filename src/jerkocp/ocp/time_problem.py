@@ -149,7 +149,9 @@ class WaypointProblem(Formulation):
         h = np.max(np.vstack(need), axis=0)
         if len(need) == 1:  # no kinematic limit: one second per radian, at least
             h = np.maximum(dq.max(axis=1), 1e-3)
-        return np.maximum(h, 1e-3 * h.max())
+        # a segment between equal (or nearly equal) waypoints still has to turn the
+        # motion round: at least a fifth of a typical segment, not a vanishing one
+        return np.maximum(h, 0.2 * np.median(h))
 
     def _grid(self, h):
         """Node times from segment durations (subdivided evenly)."""
