@@ -10,6 +10,7 @@ import statistics
 import time
 import tracemalloc
 from importlib import metadata
+from pathlib import Path
 
 __all__ = ["timeit", "timeit_pair", "peak_memory", "machine", "md_table", "fmt_time", "fmt_ratio"]
 
@@ -126,3 +127,15 @@ def fmt_time(s) -> str:
 
 def fmt_ratio(x) -> str:
     return "n/a" if x is None else (f"{x:.3g}x")
+
+
+def save_figure(fig, figdir, name, alt):
+    """Write ``fig`` to ``figdir/name`` (100 dpi), close it, and return its Markdown
+    image line with the path relative to docs/ (where docs/benchmarks.md lives)."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path = Path(figdir) / name
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return f"![{alt}]({str(path).split('docs/')[-1]})\n"

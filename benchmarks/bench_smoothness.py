@@ -17,7 +17,7 @@ import jerkocp as jk
 from jerkocp.paper.demo import APPENDIX_MOTION
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from _common import fmt_ratio, md_table  # noqa: E402
+from _common import fmt_ratio, md_table, save_figure  # noqa: E402
 
 DT = 1e-3  # sampling step of every metric (s)
 
@@ -233,11 +233,8 @@ def _plot(item, figdir):
         axes[1, 0].set_ylabel("torque, joint 1 [N m]")
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(item["case"]["name"])
-    fig.tight_layout()
-    path = f"{figdir}/smoothness_{item['case']['key']}.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return f"![jerk and torque profiles]({path.split('docs/')[-1]})\n"
+    return save_figure(fig, figdir, f"smoothness_{item['case']['key']}.png",
+                       "jerk and torque profiles")
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ import pinocchio as pin
 import jerkocp as jk
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import fmt_ratio, fmt_time, md_table, timeit  # noqa: E402
+from _common import fmt_ratio, fmt_time, md_table, save_figure, timeit  # noqa: E402
 
 DT = 1e-3  # sampling step of every metric (s)
 SEED = 20240611  # the waypoint generator's seed (one stream per waypoint count)
@@ -446,11 +446,8 @@ def _plot(res, figdir):
     axes[0].legend(fontsize=7, ncol=2)
     axes[2].set_xlabel("time [s]")
     fig.suptitle(f"{c['name']}: joint 1 (dotted: the limits)")
-    fig.tight_layout()
-    path = Path(figdir) / "waypoints_profiles.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return f"![joint 1 profiles through {c['n']} waypoints]({str(path).split('docs/')[-1]})\n"
+    return save_figure(fig, figdir, "waypoints_profiles.png",
+                       f"joint 1 profiles through {c['n']} waypoints")
 
 
 if __name__ == "__main__":

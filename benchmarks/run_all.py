@@ -20,7 +20,7 @@ import bench_first_use  # noqa: E402
 import bench_nlp  # noqa: E402
 import bench_smoothness  # noqa: E402
 import bench_waypoints  # noqa: E402
-from _common import machine, machine_md  # noqa: E402
+from _common import machine, machine_md, save_figure  # noqa: E402
 
 
 def _scaling_plot(res, figdir):
@@ -43,11 +43,7 @@ def _scaling_plot(res, figdir):
     ax.set_title("Closed form against the alternatives")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
-    fig.tight_layout()
-    path = Path(figdir) / "scaling.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return "![scaling](figures/scaling.png)\n"
+    return save_figure(fig, figdir, "scaling.png", "scaling")
 
 
 def main(argv=None):
