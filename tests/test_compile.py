@@ -68,11 +68,8 @@ LINE = "compiling dynamics kernels for"
 
 def _pendulum():
     """example-robot-data's two-joint pendulum: kernels that compile in about a second."""
-    path = robots.example_robot_data_dir() / "double_pendulum_description" / "urdf" / \
-        "double_pendulum.urdf"
-    if not path.is_file():
-        pytest.skip("example-robot-data has no double pendulum")
-    return robots.load(path)
+    return robots.load(robots.example_robot_data_dir() / "double_pendulum_description" /
+                       "urdf" / "double_pendulum.urdf")
 
 
 def _solve(model, n=21):

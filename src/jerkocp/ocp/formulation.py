@@ -207,9 +207,6 @@ class Formulation:
         """The :class:`Scaling` (units) a solve with ``settings`` uses."""
         return self._scaling(settings)
 
-    def span(self):
-        """The duration of the reference grid (s)."""
-        return self._span()
 
     # -- hooks for the subclasses ------------------------------------------------------
     def _d_ref(self):
@@ -237,8 +234,6 @@ class Formulation:
     def _scaling(self, settings):
         raise NotImplementedError
 
-    def _span(self):
-        raise NotImplementedError
 
     def _guess(self, settings, sc):
         """A real-time spline to start from (``ClampedCubicSpline`` or PPoly whose node

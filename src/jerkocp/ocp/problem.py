@@ -277,6 +277,10 @@ class JerkProblem(Formulation):
         return tt
 
     # ------------------------------------------------------------------ Formulation hooks
+    def span(self):
+        """The duration of the grid (s)."""
+        return self._span()
+
     def _span(self):
         return float(self.times[-1] - self.times[0])
 
