@@ -8,7 +8,8 @@ from scipy.linalg import solveh_banded
 
 from ._validation import as_joint_values, as_positions, as_times
 
-__all__ = ["ClampedCubicSpline", "stiffness_banded", "rhs", "jerk_of_accelerations"]
+__all__ = ["ClampedCubicSpline", "SpanPPoly", "within_span", "stiffness_banded", "rhs",
+           "jerk_of_accelerations"]
 
 
 def stiffness_banded(h: np.ndarray) -> np.ndarray:
@@ -189,11 +190,11 @@ class ClampedCubicSpline(PPoly):
         :meth:`derivative`, :meth:`antiderivative` and :meth:`integrate`; ``roots``
         and ``solve`` look within the span.
         """
-        return PPoly.__call__(self, _inside(self, x, "x"), nu, False)
+        return PPoly.__call__(self, within_span(self, x, "x"), nu, False)
 
     def integrate(self, a, b, extrapolate=None):
         """The integral from ``a`` to ``b`` (both within the span)."""
-        a, b = (float(_inside(self, v, n)) for v, n in ((a, "a"), (b, "b")))
+        a, b = (float(within_span(self, v, n)) for v, n in ((a, "a"), (b, "b")))
         return PPoly.integrate(self, a, b, False)
 
     def roots(self, discontinuity=True, extrapolate=None):
@@ -225,7 +226,7 @@ class ClampedCubicSpline(PPoly):
         )
 
 
-def _inside(pp, x, name):
+def within_span(pp, x, name):
     """``x`` as an array clipped to the span of ``pp``; ``ValueError`` naming ``name``
     when it lies outside by more than 1e-9 of the span (or is not a number)."""
     xa = np.asarray(x, dtype=float)
@@ -249,10 +250,10 @@ class SpanPPoly(PPoly):
     trajectory, is evaluated and integrated within its span only."""
 
     def __call__(self, x, nu=0, extrapolate=None):
-        return PPoly.__call__(self, _inside(self, x, "x"), nu, False)
+        return PPoly.__call__(self, within_span(self, x, "x"), nu, False)
 
     def integrate(self, a, b, extrapolate=None):
-        a, b = (float(_inside(self, v, n)) for v, n in ((a, "a"), (b, "b")))
+        a, b = (float(within_span(self, v, n)) for v, n in ((a, "a"), (b, "b")))
         return PPoly.integrate(self, a, b, False)
 
     def roots(self, discontinuity=True, extrapolate=None):

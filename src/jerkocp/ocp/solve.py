@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._spline import within_span
 from .._validation import as_array, as_count, as_margin
 from ..dynamics import torque_along
 from ..exceptions import InfeasibleError, SolverError
@@ -170,13 +171,7 @@ class Solution:
         t = np.atleast_1d(as_array(t, "t"))
         if t.ndim != 1:
             raise ValueError(f"`t` must be a scalar or one-dimensional, got shape {t.shape}.")
-        lo, hi = self.times[0], self.times[-1]
-        outside = ~((t >= lo - 1e-9 * (hi - lo)) & (t <= hi + 1e-9 * (hi - lo)))
-        if np.any(outside):
-            raise ValueError(f"`t` = {float(t[outside][0])!r} lies outside the trajectory's "
-                             f"span [{float(lo)!r}, {float(hi)!r}] s: torques are not "
-                             "extrapolated.")
-        t = np.clip(t, lo, hi)
+        t = within_span(self.trajectory, t, "t")
         return torque_along(self.dynamics, self.trajectory, t)
 
     def __repr__(self):
