@@ -232,7 +232,8 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
     ref = problem.initial_refinement(settings)
     x0 = None
     elapsed = built_time = 0.0
-    rounds = retries = 0
+    rounds = 0
+    tried = set()  # the barrier strategies of the attempts so far
     while True:
         t_build = time.perf_counter()
         built, lock, fresh = problem.built(spec, settings, ref)
@@ -259,8 +260,8 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
             # a local verdict: the first guess meets every limit (the problem has a
             # solution), or the durations are free (a nonconvex problem, on which
             # Ipopt's "infeasible" proves nothing): try other barrier strategies
-            retries += 1
-            spec2 = spec.retry(retries)
+            tried.add(spec.barrier())
+            spec2 = spec.retry(tried)
             if spec2 is None:
                 why = ("although its first guess meets every limit" if certain else
                        "which on free durations is a local verdict, not a proof that none "

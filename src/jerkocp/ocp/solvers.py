@@ -193,22 +193,23 @@ class SolverSpec:
                           {**defaults, **{k: v for k, v in self.options.items()
                                           if k not in self.given}})
 
-    def retry(self, attempt):
-        """The spec of the ``attempt``-th retry (1, 2, ...) after Ipopt reported a problem
-        infeasible that is known to be feasible: other barrier strategies (options the
-        caller set are kept), or ``None`` when none is left."""
+    def barrier(self):
+        """The barrier strategy these options give Ipopt (the options :data:`RETRIES`
+        vary, with Ipopt's defaults where unset)."""
+        return tuple(self.options.get(k, v) for k, v in _BARRIER_DEFAULTS.items())
+
+    def retry(self, tried):
+        """The spec of the next attempt after Ipopt reported a problem infeasible that
+        is known to be feasible: the first rung of :data:`RETRIES` whose strategy is
+        not in ``tried`` (options the caller set are kept), or ``None``."""
         if not self.nlp:
             return None
-
-        def barrier(opts):
-            return tuple(opts.get(k, v) for k, v in _BARRIER_DEFAULTS.items())
-
         base = {k: v for k, v in self.options.items() if k not in _BARRIER_DEFAULTS}
-        tried = barrier(self.options)
-        ladder = [r for r in RETRIES if barrier({**base, **r, **self.given}) != tried]
-        if attempt > len(ladder):
-            return None
-        return SolverSpec(self.name, self.given, self.verbose, {**base, **ladder[attempt - 1]})
+        for rung in RETRIES:
+            spec = SolverSpec(self.name, self.given, self.verbose, {**base, **rung})
+            if spec.barrier() not in tried:
+                return spec
+        return None
 
     @property
     def capped_restoration(self):
