@@ -161,12 +161,12 @@ def solver_options(pf, opts):
 def check_memory(pf, opts):
     """Refuse, before solving, samples or plot points beyond the memory budget."""
     from . import _budget, io
+    from .problem_file import waypoint_nodes
 
     m, robot = pf.n_dof, pf.kwargs.get("robot")
     times = pf.kwargs.get("times")  # None: a path through waypoints, timed by the solver
     if times is None:
-        wp = pf.kwargs["waypoints"]
-        n_nodes = (len(wp) - 1) * pf.kwargs.get("subdivisions", 4) + 1
+        n_nodes = waypoint_nodes(pf.kwargs)
     else:
         n_nodes = times.size
     try:

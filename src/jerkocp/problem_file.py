@@ -62,7 +62,7 @@ import numpy as np
 from . import _budget
 
 __all__ = ["ProblemError", "ProblemFile", "read_problem", "load_problem", "solve_problem",
-           "build_problem", "needs_nlp", "PROBLEM_FIELDS"]
+           "build_problem", "waypoint_nodes", "needs_nlp", "PROBLEM_FIELDS"]
 
 PROBLEM_FIELDS = ("times", "duration", "step", "q_start", "q_end", "v_start", "v_end",
                   "a_start", "a_end", "via", "limits", "robot", "joints", "weights",
@@ -595,9 +595,7 @@ def read_problem(path) -> ProblemFile:
         if solver.lower() != "ipopt":
             raise ProblemError(f"field `solver`: a path through waypoints is timed by "
                                f"ipopt, got {solver!r}")
-        wp = kw["waypoints"]
-        nodes = (wp.shape[0] - 1) * kw.get("subdivisions", 4) + 1
-        _check_grid_memory(("waypoints", nodes), n_dof, True)
+        _check_grid_memory(("waypoints", waypoint_nodes(kw)), n_dof, True)
         return ProblemFile(Path(path), kw, solver, options, names, n_dof)
     _check_grid_memory(grid, n_dof, needs_nlp(kw, options))
     times = grid[1] if grid[0] == "times" else np.linspace(0.0, grid[1],
@@ -633,6 +631,17 @@ def solve_problem(kwargs, solver="ipopt", solver_options=None):
     options = dict(solver_options or {})
     sol = prob.solve(**options) if "waypoints" in kw else prob.solve(solver=solver, **options)
     return sol.trajectory, sol
+
+
+def waypoint_nodes(kwargs):
+    """The node count of a loaded path through waypoints: its ``subdivisions``, else
+    the default of the class that will solve it."""
+    from .ocp.time_optimal import TimeOptimalProblem
+    from .ocp.time_problem import TimeJerkProblem
+
+    cls = TimeJerkProblem if kwargs.get("time_weight") is not None else TimeOptimalProblem
+    k = kwargs.get("subdivisions", cls.default_subdivisions)
+    return (len(kwargs["waypoints"]) - 1) * k + 1
 
 
 def build_problem(kwargs):
