@@ -142,3 +142,64 @@ def test_repeated_waypoints(waypoints, time_weight):
     np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), waypoints, atol=1e-8)
     assert np.all(np.diff(sol.waypoint_times) > 0)
     assert max(sol.check.ratios[k] for k in ("velocity", "acceleration", "jerk")) <= 1 + 1e-6
+
+
+@pytest.mark.parametrize("waypoints, time_weight, start", [
+    ([0.0, 0.5, 0.5], 1e-3, (8.0, 2.0)), ([0.7, 0.8, -1.0], 648.9287041580816, (0.5, 1.3))])
+def test_uneven_segments_against_scipy(waypoints, time_weight, start):
+    """Segments whose best durations differ a lot from what their moves suggest (these
+    ended in a SolverError: a guess shaped by the moves alone sent Ipopt's first steps
+    far away). Oracle: scipy's clamped CubicSpline through the waypoints (the spline is
+    unique for given times), its jerk integral from the cubic coefficients, and
+    Nelder-Mead on the log-durations."""
+    from scipy.interpolate import CubicSpline
+    from scipy.optimize import minimize
+
+    def F(x):
+        t = np.r_[0.0, np.cumsum(np.exp(x))]
+        cs = CubicSpline(t, waypoints, bc_type=((1, 0.0), (1, 0.0)))
+        return time_weight * t[-1] + float(np.sum((6 * cs.c[0]) ** 2 * np.diff(t)))
+
+    ref = minimize(F, np.log(start), method="Nelder-Mead",
+                   options={"xatol": 1e-11, "fatol": 1e-16, "maxiter": 5000})
+    sol = TimeJerkProblem(waypoints, time_weight=time_weight).solve()
+    assert sol.objective == pytest.approx(ref.fun, rel=1e-7)
+    np.testing.assert_allclose(np.diff(sol.waypoint_times), np.exp(ref.x), rtol=1e-4)
+
+
+def test_jerk_through_gradient():
+    """The envelope-theorem gradient of the jerk integral with respect to the interval
+    durations (the first guess's descent direction) against central differences, with
+    free inner nodes, moving ends and each kind of end acceleration."""
+    from jerkocp.ocp.time_problem import jerk_through
+
+    rng = np.random.default_rng(3)
+    t = np.r_[0.0, np.cumsum(rng.uniform(0.3, 1.5, 8))]
+    fixed = np.arange(0, 9, 2)
+    qf = rng.normal(size=(fixed.size, 2))
+    vs, ve = np.array([0.3, 0.0]), np.array([-0.2, 0.1])
+    for acc in [(None, None), (np.array([0.5, 0.0]), None), (np.zeros(2), np.zeros(2))]:
+        J, g = jerk_through(t, fixed, qf, vs, ve, *acc)
+        fd = np.empty(g.size)
+        for k in range(g.size):
+            hp, hm = np.diff(t), np.diff(t)
+            hp[k] += 1e-6
+            hm[k] -= 1e-6
+            Jp = jerk_through(np.r_[0.0, np.cumsum(hp)], fixed, qf, vs, ve, *acc)[0]
+            Jm = jerk_through(np.r_[0.0, np.cumsum(hm)], fixed, qf, vs, ve, *acc)[0]
+            fd[k] = (Jp - Jm) / 2e-6
+        np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())
+    # at rest, a uniform slow-down by lambda divides J by lambda^5: sum(h * g) = -5 J
+    J, g = jerk_through(t, fixed, qf, np.zeros(2), np.zeros(2), np.zeros(2), None)
+    assert np.dot(np.diff(t), g) == pytest.approx(-5 * J, rel=1e-9)
+
+
+def test_static_waypoints_refused():
+    """All waypoints equal and the ends at rest: nothing to time (the shortest takes no
+    time, and the price of time alone had no scale: a 4.7 s answer for a null move)."""
+    with pytest.raises(ValueError, match="`waypoints` are all equal"):
+        TimeJerkProblem([[-0.6], [-0.6]], time_weight=20.7)
+    with pytest.raises(ValueError, match="`waypoints` are all equal"):
+        jk.time_optimal([0.5, 0.5, 0.5], limits=Limits(max_jerk=4.0))
+    moving = TimeJerkProblem([0.5, 0.5], 1.0, time_weight=1.0).solve()  # v_start = 1
+    assert moving.duration > 0 and float(moving.trajectory(0.0, 1)) == pytest.approx(1.0)

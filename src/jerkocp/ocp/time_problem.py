@@ -46,45 +46,105 @@ def as_waypoints(waypoints, robot):
     return q2.astype(float), q.ndim == 1
 
 
-def spline_through(t, fixed, q_fixed, v_start, v_end, a_start=None, a_end=None):
-    """The jerk-optimal spline on grid ``t`` through ``q_fixed`` (K, m) at the nodes
-    ``fixed`` (both ends among them), the other nodes free: one sparse KKT solve of
-    ``min alpha^T E alpha`` s.t. ``K alpha = B(q)`` (eqs. 7-13). ``None`` when the
-    conditions over-determine the grid."""
+def _tridiagonal(d0, d1):
+    """(rows, cols, values) of the symmetric tridiagonal matrix with diagonal ``d0`` and
+    off-diagonal ``d1``."""
+    n = d0.size
+    i = np.arange(n)
+    k = np.arange(n - 1)
+    return (np.r_[i, k, k + 1], np.r_[i, k + 1, k], np.r_[d0, d1, d1])
+
+
+def _through_kkt(t, fixed, a_start, a_end):
+    """The KKT matrix of :func:`spline_through`'s problem, factorised, and the nodes
+    whose accelerations are fixed; ``None`` when it is singular (over-determined).
+
+    Unknowns ``(q, alpha)`` (n each), then the multipliers of ``K alpha + E q = b_v``
+    (n), of the fixed positions and of the fixed accelerations; assembled as one COO
+    matrix (the first guess evaluates it a few tens of times)."""
     n = t.size
     h = np.diff(t)
-    m = q_fixed.shape[1]
-    D = sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, n))
-    E = (D.T @ sp.diags(1.0 / h) @ D).tocsc()
-    K = sp.diags([np.r_[h / 3, 0] + np.r_[0, h / 3], h / 6, h / 6], [0, 1, -1])
-    fixed = np.asarray(fixed)
-    rows = [sp.hstack([E, K])]  # K alpha - B(q) = K alpha + E q - b_v = 0
-    sel = sp.csr_matrix((np.ones(fixed.size), (np.arange(fixed.size), fixed)),
-                        shape=(fixed.size, 2 * n))
-    rows.append(sel)
-    acc = [(0, a_start), (n - 1, a_end)]
-    acc = [(i, a) for i, a in acc if a is not None]
-    if acc:
-        rows.append(sp.csr_matrix((np.ones(len(acc)), (np.arange(len(acc)),
-                                                       [n + i for i, _ in acc])),
-                                  shape=(len(acc), 2 * n)))
-    C = sp.vstack(rows).tocsc()
-    H = sp.block_diag([sp.csr_matrix((n, n)), 2 * E])
-    kkt = sp.bmat([[H, C.T], [C, None]]).tocsc()
+    inv = 1.0 / h
+    e0 = np.r_[inv, 0.0] + np.r_[0.0, inv]  # E = D^T diag(1/h) D
+    k0 = np.r_[h / 3, 0.0] + np.r_[0.0, h / 3]  # eq. (7)'s tridiagonal K
+    er, ec, ev = _tridiagonal(e0, -inv)
+    kr, kc, kv = _tridiagonal(k0, h / 6)
+    acc = [(i, a) for i, a in ((0, a_start), (n - 1, a_end)) if a is not None]
+    nf, na = fixed.size, len(acc)
+    c0 = 2 * n  # first constraint row
+    rows = [n + er, c0 + er, c0 + kr,
+            c0 + n + np.arange(nf), c0 + n + nf + np.arange(na)]
+    cols = [n + ec, ec, n + kc, fixed, n + np.array([i for i, _ in acc], dtype=int)]
+    vals = [2 * ev, ev, kv, np.ones(nf), np.ones(na)]
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    v = np.concatenate(vals)
+    size = c0 + n + nf + na
+    lower = r >= c0  # the constraint rows, mirrored above the diagonal
+    kkt = sp.csc_matrix((np.r_[v, v[lower]], (np.r_[r, c[lower]], np.r_[c, r[lower]])),
+                        shape=(size, size))
     try:
-        lu = spla.splu(kkt)
+        return spla.splu(kkt), acc
     except RuntimeError:  # singular: over-determined
         return None
-    q = np.empty((n, m))
-    for j in range(m):
+
+
+def _through_solutions(t, fixed, q_fixed, v_start, v_end, a_start, a_end):
+    """Per joint, the KKT solution ``(q, alpha, multipliers)`` of the jerk-optimal spline
+    through ``q_fixed`` at ``fixed`` (see :func:`spline_through`); ``None`` when the
+    conditions over-determine the grid."""
+    fixed = np.asarray(fixed)
+    got = _through_kkt(t, fixed, a_start, a_end)
+    if got is None:
+        return None
+    lu, acc = got
+    n = t.size
+    out = []
+    for j in range(q_fixed.shape[1]):
         bv = np.zeros(n)  # the velocity terms of B, eq. (10)
         bv[0], bv[-1] = -v_start[j], v_end[j]
         rhs = np.r_[np.zeros(2 * n), bv, q_fixed[:, j], [a[j] for _, a in acc]]
         z = lu.solve(rhs)
         if not np.all(np.isfinite(z)):
             return None
-        q[:, j] = z[:n]
+        out.append((z[:n], z[n:2 * n], z[2 * n:3 * n]))
+    return out
+
+
+def spline_through(t, fixed, q_fixed, v_start, v_end, a_start=None, a_end=None):
+    """The jerk-optimal spline on grid ``t`` through ``q_fixed`` (K, m) at the nodes
+    ``fixed`` (both ends among them), the other nodes free: one sparse KKT solve of
+    ``min alpha^T E alpha`` s.t. ``K alpha = B(q)`` (eqs. 7-13). ``None`` when the
+    conditions over-determine the grid."""
+    sols = _through_solutions(t, fixed, q_fixed, v_start, v_end, a_start, a_end)
+    if sols is None:
+        return None
+    q = np.stack([z[0] for z in sols], axis=1)
     return ClampedCubicSpline(t, q, v_start, v_end)
+
+
+def jerk_through(t, fixed, q_fixed, v_start, v_end, a_start=None, a_end=None):
+    """The jerk integral of :func:`spline_through`'s spline, summed over joints, and its
+    gradient with respect to the interval durations ``diff(t)``; ``None`` when the
+    conditions over-determine the grid.
+
+    By the envelope theorem the gradient is the durations' partial derivative of the
+    Lagrangian ``alpha^T E alpha + lambda^T (K alpha + E q - b)`` at the optimum: with
+    ``h``, ``dq``, ``dalpha`` and ``dlambda`` per interval,
+    ``-(dalpha^2 + dlambda dq) / h^2 + (lambda_k (2 alpha_k + alpha_k+1)
+    + lambda_k+1 (alpha_k + 2 alpha_k+1)) / 6``.
+    """
+    sols = _through_solutions(t, fixed, q_fixed, v_start, v_end, a_start, a_end)
+    if sols is None:
+        return None
+    h = np.diff(t)
+    J, g = 0.0, np.zeros(h.size)
+    for q, al, lam in sols:
+        dal, dq, dl = np.diff(al), np.diff(q), np.diff(lam)
+        J += float(np.sum(dal**2 / h))
+        g += ((-dal**2 - dl * dq) / h**2 + lam[:-1] * (2 * al[:-1] + al[1:]) / 6
+              + lam[1:] * (al[:-1] + 2 * al[1:]) / 6)
+    return J, g
 
 
 class WaypointProblem(Formulation):
@@ -117,6 +177,11 @@ class WaypointProblem(Formulation):
             raise ValueError(f"{nw} waypoints with `subdivisions={self.subdivisions}` leave "
                              f"{free} free variables for {fixed_acc} fixed end accelerations; "
                              "raise `subdivisions`.")
+        moving = [self._v[k] for k in ("v_start", "v_end", "a_start", "a_end")
+                  if self._v[k] is not None]
+        if np.all(q2 == q2[0]) and not any(np.any(x != 0) for x in moving):
+            raise ValueError("`waypoints` are all equal and the ends are at rest: there is "
+                             "no motion to time (the shortest takes no time).")
         self._guess_cache = None
 
     @property
@@ -171,6 +236,53 @@ class WaypointProblem(Formulation):
             s = spline_through(t, np.arange(0, self.n, k), self.waypoints, v["v_start"],
                                v["v_end"])
         return s
+
+    def _balanced(self, h, time_weight, jerk_weight):
+        """Segment durations that minimise ``time_weight T + jerk_weight J`` of the
+        jerk-optimal spline through the waypoints, limits aside, from ``h``: L-BFGS on
+        the logarithms of the durations with the exact gradient of :func:`jerk_through`
+        (one sparse solve per evaluation). The first guess's shape: each segment gets
+        the share of the time its jerk asks for, where a guess from the moves alone
+        (or the limits alone) can be off by orders of magnitude between segments and
+        send Ipopt's first steps far away. ``h`` itself when the conditions
+        over-determine the grid."""
+        import scipy.optimize as so
+
+        k = self.subdivisions
+        v = self._v
+        fixed = np.arange(0, self.n, k)
+        acc = (v["a_start"], v["a_end"])
+        if jerk_through(self._grid(h), fixed, self.waypoints, v["v_start"], v["v_end"],
+                        *acc) is None:
+            acc = (None, None)
+        scale = None
+
+        def f(x):
+            H = np.exp(x)
+            got = jerk_through(self._grid(H), fixed, self.waypoints, v["v_start"],
+                               v["v_end"], *acc)
+            if got is None:
+                return np.inf, np.zeros_like(x)
+            J, g = got
+            F = time_weight * H.sum() + jerk_weight * J
+            dF = time_weight + jerk_weight * g.reshape(-1, k).sum(axis=1) / k
+            return F / scale, H * dF / scale
+
+        x0 = np.log(h)
+        scale = 1.0
+        F0 = f(x0)[0]
+        if not np.isfinite(F0) or F0 <= 0:
+            return h
+        scale = F0
+        res = so.minimize(f, x0, jac=True, method="L-BFGS-B",
+                          bounds=[(x - 10.0, x + 10.0) for x in x0],
+                          options={"maxiter": 200, "ftol": 1e-12, "gtol": 1e-9})
+        if not (np.isfinite(res.fun) and res.fun <= 1.0):
+            return h
+        # a segment the optimum would collapse (between equal waypoints) keeps a
+        # twentieth of a typical one: Ipopt starts badly from a vanishing interval
+        H = np.exp(res.x)
+        return np.maximum(H, 0.05 * np.median(H))
 
     def _segment_ratios(self, s):
         """Per segment: the uniform slow-down (> 1) or speed-up (< 1) that would bring the
@@ -376,7 +488,8 @@ class TimeJerkProblem(WaypointProblem):
         J = self.jerk_weight * float(np.sum(s.jerk_cost))
         T = float(np.sum(h))
         lam = (5.0 * J / (self.time_weight * T)) ** (1.0 / 6.0) if J > 0 else 1.0
-        self._guess_cache = self._stretched(h * lam)
+        h = self._balanced(h * lam, self.time_weight, self.jerk_weight)
+        self._guess_cache = self._stretched(h)
         return self._guess_cache
 
     def _objective(self, tr):
