@@ -191,3 +191,27 @@ def test_over_determined_waypoint_problems_are_refused_before_solving():
         jk.time_optimal(wp, limits=lim, subdivisions=1)
     sol = jk.time_optimal(wp, limits=lim, subdivisions=2)
     np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)
+
+
+def test_compiled_torque_route_equals_the_casadi_graph(monkeypatch):
+    """Free durations through the compiled dynamics kernels (Jacobian ``J_k Z'(w)`` and
+    Hessian ``Z'^T H_k Z' + d2(mu^T z)``) against the plain route, the RNEA inside the
+    CasADi graph differentiated by CasADi: the same iterates, so the same iterations
+    and the same shortest duration."""
+    from jerkocp.ocp import torque
+    from jerkocp.ocp.solvers import BUILT
+
+    ur5 = jk.robots.load("ur5")
+    wp = np.array([[0.0, -1.2, 1.0, 0.0, 0.0, 0.0], [0.8, -0.4, 0.2, 0.3, 0.2, 0.1],
+                   [1.5, -1.4, 1.3, 0.5, 0.5, 0.2]])
+    lim = Limits.from_model(ur5, max_acceleration=6.0, max_jerk=60.0,
+                            max_torque=[150.0, 60.0, 40.0, 28.0, 28.0, 28.0])
+    BUILT.clear()
+    fast = jk.time_optimal(wp, limits=lim, robot=ur5)
+    BUILT.clear()
+    monkeypatch.setattr(torque, "kernels", lambda *a, **k: None)
+    plain = jk.time_optimal(wp, limits=lim, robot=ur5)
+    BUILT.clear()
+    assert fast.duration == pytest.approx(plain.duration, rel=1e-9)
+    assert fast.iterations == plain.iterations
+    assert fast.check.ratios["torque"] <= 1.0 and fast.check.ratios["torque"] > 0.99

@@ -5,8 +5,13 @@ Each torque sample ``k`` depends on its state ``z_k = (q, v, a, s)`` (the time s
 node times are fixed or uniformly scaled. Ipopt then gets ``jac_g`` and ``hess_lag``
 assembled from the compiled kernels (:mod:`jerkocp._native.rnea_kernels`) as
 ``blockdiag(J_k) W`` and ``W^T blockdiag(H_k) W``, and the rest of the problem from
-CasADi's own derivatives. Free interval durations make ``z`` nonlinear in ``w``: those
-problems take the plain route (the mapped RNEA inside the CasADi graph).
+CasADi's own derivatives. Free interval durations (the waypoint problems) make ``z = z(w)``
+nonlinear: then ``jac_g`` is ``blockdiag(J_k) Z'(w)`` and ``hess_lag`` adds the curvature
+of the states themselves, ``Z'^T blockdiag(H_k) Z' + d^2 (mu^T z) / dw^2`` with
+``mu_k = J_k^T lambda_k``, ``Z'`` and the last term from CasADi (``z`` is a polynomial of
+one interval's variables). Through three UR5 waypoints with torque limits this takes a
+time-optimal solve from 2.4 s to 0.40 s (the mapped RNEA inside the CasADi graph cost 10 ms
+per Hessian).
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ def _blockdiag(mat, cols):
 def compiled_solver(tr, f, rest, torque_block, spec, label="the robot"):
     """An Ipopt solver whose constraints are ``[relations; rest blocks; torques]``, the
     torques through compiled kernels; ``None`` when that route does not apply."""
-    if tr.timing == FREE or not spec.nlp or tr.dynamics is None:
+    if not spec.nlp or tr.dynamics is None:
         return None
     kern = kernels(tr.dynamics, label)
     if kern is None:
@@ -43,9 +48,17 @@ def compiled_solver(tr, f, rest, torque_block, spec, label="the robot"):
     s = tr.s if isinstance(tr.s, ca.MX) else ca.MX(1.0)
     Z = ca.vertcat(q, v, a, ca.repmat(s, 1, N))  # (3m + 1, N), affine in w
     zvec = ca.vec(Z)
-    lin = ca.Function("W", [tr.w], [ca.jacobian(zvec, tr.w), zvec])
-    Wx, z0 = lin(np.zeros(tr.n_w))
-    Wx, z0 = ca.DM(Wx), ca.DM(z0)
+    free = tr.timing == FREE
+    if free:  # z(w) nonlinear: its value, Jacobian and curvature as functions of w
+        mu = ca.MX.sym("mu", zvec.numel())
+        ZF = ca.Function("z", [tr.w], [zvec]).expand()
+        ZJ = ca.Function("dz", [tr.w], [ca.jacobian(zvec, tr.w)]).expand()
+        ZH = ca.Function("d2z", [tr.w, mu],
+                         [ca.triu(ca.hessian(ca.dot(mu, zvec), tr.w)[0])]).expand()
+    else:
+        lin = ca.Function("W", [tr.w], [ca.jacobian(zvec, tr.w), zvec])
+        Wx, z0 = lin(np.zeros(tr.n_w))
+        Wx, z0 = ca.DM(Wx), ca.DM(z0)
     kp = ca.vertcat(tr.param("c"), tr.param("r"), tr.param("T0"))
     g_rest = tr.g(rest)
     X = ca.MX.sym("x", tr.n_w)
@@ -61,15 +74,22 @@ def compiled_solver(tr, f, rest, torque_block, spec, label="the robot"):
     KP = ca.Function("kp", [tr.p], [kp])(P)
     LF = ca.MX.sym("lam_f")
     LG = ca.MX.sym("lam_g", n_rest + m * N)
-    Zx = ca.reshape(ca.mtimes(Wx, X) + z0, 3 * m + 1, N)
+    if free:
+        Wx = ZJ(X)
+        Zx = ca.reshape(ZF(X), 3 * m + 1, N)
+    else:
+        Zx = ca.reshape(ca.mtimes(Wx, X) + z0, 3 * m + 1, N)
     Kx = ca.repmat(KP, 1, N)
     tau = ca.vec(tau_k.map(N)(Zx, Kx))
     g = ca.vertcat(G(X, P), tau)
-    J_tau = ca.mtimes(_blockdiag(jac_k.map(N)(Zx, Kx), 3 * m + 1), Wx)
+    J_blocks = _blockdiag(jac_k.map(N)(Zx, Kx), 3 * m + 1)
+    J_tau = ca.mtimes(J_blocks, Wx)
     jac = ca.vertcat(JG(X, P), J_tau)
     lam_tau = ca.reshape(LG[n_rest:], m, N)
     H_blocks = _blockdiag(hes_k.map(N)(Zx, Kx, lam_tau), 3 * m + 1)
     H = HL(X, P, LF, LG[:n_rest]) + ca.triu(ca.mtimes([Wx.T, H_blocks, Wx]))
+    if free:
+        H = H + ZH(X, ca.mtimes(J_blocks.T, ca.vec(lam_tau)))
     opts = nlpsol_options(
         spec, no_nlp_grad=True, calc_lam_p=False,  # no derivative of tau_k needed
         jac_g=ca.Function("jac_g", [X, P], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
