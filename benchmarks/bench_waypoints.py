@@ -126,11 +126,21 @@ def measure(plan, case, keep_profile=False):
     return out
 
 
+def fresh_build():
+    """Forget jerkocp's built solvers: the next call builds its NLP as a first call in
+    a process does (the compiled dynamics kernels stay on disk)."""
+    jk.ocp.solvers.BUILT.clear()
+
+
 def run_planner(solve, case, repeat, keep_profile=False):
-    """Median wall time of ``solve()`` (the whole call a user makes, up to a trajectory
-    object; the 1 kHz sampling is not timed), and the metrics of its plan."""
+    """Wall time of the first call of ``solve()`` (for jerkocp with its NLP built anew:
+    build + solve), the median of ``repeat`` more (the whole call a user makes, up to a
+    trajectory object; the 1 kHz sampling is not timed), and the metrics of its plan."""
     try:
+        fresh_build()
+        t0 = time.perf_counter()
         plan = solve()  # also the warm-up
+        first = time.perf_counter() - t0
         t = timeit(solve, repeat=repeat, number=1, warmup=0)
         out = measure(plan, case, keep_profile)
     except ImportError as exc:
@@ -139,6 +149,7 @@ def run_planner(solve, case, repeat, keep_profile=False):
         msg = (str(exc).splitlines() or [""])[0][:120]
         return {"error": f"{type(exc).__name__}: {msg}"}
     out["time"] = t
+    out["first"] = first
     return out
 
 
@@ -339,9 +350,53 @@ def planners(quick=False):
     return out
 
 
+def _import_peers():
+    """Import the peers before timing (their first call is then not an import)."""
+    for name in ("toppra", "copp"):
+        try:
+            __import__(name)
+        except ImportError:
+            pass
+
+
+#: the torque case: UR5 joint limits, these torque limits (shoulder 60 N m, elbow 40 N m)
+TORQUE_LIMITS = [150.0, 60.0, 40.0, 28.0, 28.0, 28.0]
+TORQUE_WAYPOINTS = [[0.0, -1.2, 1.0, 0.0, 0.0, 0.0], [0.8, -0.4, 0.2, 0.3, 0.2, 0.1],
+                    [1.5, -1.4, 1.3, 0.5, 0.5, 0.2]]
+
+
+def torque_case(repeat):
+    """``time_optimal`` through three UR5 waypoints with torque limits: first call
+    (build + solve; the dynamics kernels compiled beforehand, as by ``jerkocp compile``),
+    median of ``repeat`` more, and the true peak torque over its limit from
+    ``pinocchio.rnea`` at 1 kHz and at every node."""
+    model = jk.robots.load("ur5")
+    lim = jk.Limits.from_model(model, max_acceleration=6.0, max_jerk=60.0,
+                               max_torque=TORQUE_LIMITS)
+    wp = np.array(TORQUE_WAYPOINTS)
+
+    def solve():
+        return jk.time_optimal(wp, limits=lim, robot=model)
+
+    solve()  # compiles the kernels if they are not cached yet
+    fresh_build()
+    t0 = time.perf_counter()
+    sol = solve()
+    first = time.perf_counter() - t0
+    t = timeit(solve, repeat=repeat, number=1, warmup=0)
+    traj = sol.trajectory
+    ts = np.unique(np.r_[np.arange(0.0, sol.duration, DT), traj.x])
+    data = model.createData()
+    tau = np.array([pin.rnea(model, data, traj(x), traj(x, 1), traj(x, 2)) for x in ts])
+    return {"first": first, "time": t, "duration": sol.duration,
+            "iterations": sol.iterations,
+            "over_tau": float((np.abs(tau) / lim.max_torque).max()) - 1.0}
+
+
 def run(quick=False):
     repeat = 1 if quick else REPEAT
     t0 = time.perf_counter()
+    _import_peers()
     res = []
     for case in cases(quick):
         keep = case["n"] == PLOT_CASE or quick
@@ -351,7 +406,9 @@ def run(quick=False):
             rows[name] = run_planner(lambda s=solve, c=case: s(c), case, repeat, keep)
         rows.update(jerkocp_rows(case, repeat, keep, peers=rows))
         res.append({"case": {k: v for k, v in case.items() if k != "model"}, "rows": rows})
-    return {"cases": res, "quick": quick, "repeat": repeat,
+    print("bench_waypoints: UR5 through 3 waypoints with torque limits", file=sys.stderr)
+    torque = torque_case(repeat)
+    return {"cases": res, "quick": quick, "repeat": repeat, "torque": torque,
             "wall": time.perf_counter() - t0}
 
 
@@ -378,9 +435,12 @@ def markdown(res, figdir=None) -> str:
            f"TOPP2-RA and linearised {COPP_ROUNDS} times. So the geometric paths differ "
            "(cubic on chord length against quintic on a uniform parameter) and the "
            "durations also compare the paths.", "",
-           f"Time: median of {res['repeat']} runs of the whole call a user makes "
+           "First call: the first in the process (jerkocp: its NLP built anew, build + "
+           "solve; the peers imported beforehand). "
+           f"Time: median of {res['repeat']} more runs of the whole call a user makes "
            "(path, constraints, solve, up to a trajectory object or s-t map; not the "
-           "sampling), ratio to TOPP-RA. All metrics from samples every "
+           "sampling), ratio to TOPP-RA; jerkocp reuses its built NLP for a path of the "
+           "same length. All metrics from samples every "
            f"{DT * 1e3:g} ms (COPP: its own s(t) inverse map at those times, speeds "
            "from its profile, velocities and accelerations by the chain rule through "
            "the path), with the robot at rest one sample before and after: jerk by "
@@ -389,7 +449,8 @@ def markdown(res, figdir=None) -> str:
            "jerk^2 summed over joints, torque rate by central differences of "
            "`pinocchio.rnea` torques. v, a, j over: the largest of |v|/vmax, |a|/amax, "
            "|j|/jmax over samples and joints, minus 1 (negative: under the limit).", ""]
-    header = ["planner", "time", "time / TOPP-RA", "duration [s]", "duration / TOPP-RA",
+    header = ["planner", "first call", "time", "time / TOPP-RA", "duration [s]",
+              "duration / TOPP-RA",
               "J [rad^2/s^5]", "peak jerk [rad/s^3]", "peak dtau/dt [N m/s]",
               "v over", "a over", "j over"]
     for item in res["cases"]:
@@ -402,7 +463,7 @@ def markdown(res, figdir=None) -> str:
                 table.append([name, m["error"]] + ["-"] * (len(header) - 2))
                 continue
             label = name + (f" ({m['note']})" if m.get("note") else "")
-            table.append([label, fmt_time(m["time"]),
+            table.append([label, fmt_time(m["first"]), fmt_time(m["time"]),
                           fmt_ratio(m["time"] / ref["time"]) if ref else "n/a",
                           f"{m['duration']:.3f}",
                           fmt_ratio(m["duration"] / ref["duration"]) if ref else "n/a",
@@ -411,6 +472,20 @@ def markdown(res, figdir=None) -> str:
                           _pct(m["over_j"])])
         out += [f"### {case['name']} (chord length {case['chord']:.2f} rad)", "",
                 md_table(header, table), ""]
+    tq = res["torque"]
+    out += ["### UR5 through 3 waypoints, torque limits", "",
+            "`time_optimal` with the URDF's velocity and position limits, acceleration "
+            "6 rad/s^2, jerk 60 rad/s^3 and torque limits "
+            f"{', '.join(f'{x:g}' for x in TORQUE_LIMITS)} N m (shoulder 60, elbow 40), "
+            "rest to rest. First call: the NLP built anew (the dynamics kernels compiled "
+            "beforehand, as `jerkocp compile ur5` does); then the median of "
+            f"{res['repeat']} calls. Torque over: the largest |tau|/limit minus 1 by "
+            f"`pinocchio.rnea` every {DT * 1e3:g} ms and at every node.", "",
+            md_table(["first call", "time", "duration [s]", "Ipopt iterations",
+                      "torque over"],
+                     [[fmt_time(tq["first"]), fmt_time(tq["time"]),
+                       f"{tq['duration']:.4f}", str(tq["iterations"]),
+                       _pct(tq["over_tau"])]]), ""]
     if figdir is not None:
         out.append(_plot(res, figdir))
     return "\n".join(out)
