@@ -112,6 +112,13 @@ def test_ur5_torque_limits_hold_between_samples():
     (dict(limits=Limits(min_position=-5.0)), ValueError, "must bound velocity"),
     (dict(subdivisions=0), ValueError, "`subdivisions` must be an integer >= 1"),
     (dict(limits=Limits(max_torque=5.0)), ValueError, "needs a `robot`"),
+    # rest to rest with zero end accelerations on two intervals: infeasible for any
+    # durations (a = u1 d1 + u2 d2 = 0 and v = u1 d1 (d1 + d2) / 2 = 0 leave no jerk)
+    (dict(waypoints=[[0.0, 0.0], [1.0, 0.5]], subdivisions=2), ValueError,
+     "a move needs at least 3"),
+    (dict(waypoints=[[0.0, 0.0], [1.0, 0.5], [2.0, 0.0]], subdivisions=1), ValueError,
+     "a move needs at least 3"),
+    (dict(waypoints=[[0.5, 0.5]] * 3), ValueError, "`waypoints` are all equal"),
 ])
 def test_bad_input_is_refused_before_solving(kwargs, exc, match, monkeypatch):
     import jerkocp.ocp.solve as solve

@@ -177,8 +177,15 @@ class WaypointProblem(Formulation):
             raise ValueError(f"{nw} waypoints with `subdivisions={self.subdivisions}` leave "
                              f"{free} free variables for {fixed_acc} fixed end accelerations; "
                              "raise `subdivisions`.")
-        moving = [self._v[k] for k in ("v_start", "v_end", "a_start", "a_end")
-                  if self._v[k] is not None]
+        rest = [self._v[k] for k in ("v_start", "v_end", "a_start", "a_end")]
+        if (self.n - 1 <= 2 and not any(x is None or np.any(x != 0) for x in rest)
+                and np.any(q2 != q2[0])):
+            raise ValueError(
+                f"{nw} waypoints with `subdivisions={self.subdivisions}` give "
+                f"{self.n - 1} spline interval(s): at rest with zero accelerations at "
+                "both ends a move needs at least 3 (the jerk profile +j, -j, +j); raise "
+                "`subdivisions`, or free `a_start` / `a_end`.")
+        moving = [x for x in rest if x is not None]
         if np.all(q2 == q2[0]) and not any(np.any(x != 0) for x in moving):
             raise ValueError("`waypoints` are all equal and the ends are at rest: there is "
                              "no motion to time (the shortest takes no time).")
