@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .. import _budget
 from .._spline import ClampedCubicSpline
 from .._validation import as_array, as_count, as_joint_values, as_positive, as_times
 from ..dynamics import robot_joints
@@ -169,6 +170,9 @@ class WaypointProblem(Formulation):
             subdivisions = self.default_subdivisions
         self.subdivisions = as_count(subdivisions, "subdivisions", 1)
         self.n = (nw - 1) * self.subdivisions + 1
+        _budget.check(self.n, m, "nlp node",
+                      f"{nw} waypoints with `subdivisions={self.subdivisions}` make "
+                      f"{_budget.format_count(self.n)} nodes of {m} joint(s) for the NLP")
         self._init_common(limits, robot, m)
         self._t0, self._h0 = self._initial(initial_times, nw)
         fixed_acc = sum(self._v[k] is not None for k in ("a_start", "a_end"))
