@@ -119,6 +119,8 @@ def test_ur5_torque_limits_hold_between_samples():
     (dict(waypoints=[[0.0, 0.0], [1.0, 0.5], [2.0, 0.0]], subdivisions=1), ValueError,
      "a move needs at least 3"),
     (dict(waypoints=[[0.5, 0.5]] * 3), ValueError, "`waypoints` are all equal"),
+    (dict(waypoints=[0.0, 1e-300]), ValueError, "`waypoints` spans 1e-300 at most"),
+    (dict(waypoints=[0.0, 1e200]), ValueError, "`waypoints` holds 1e\\+200"),
     # a few digits that would allocate terabytes (the kernel killed it at 24 GB)
     (dict(subdivisions=10**9), ValueError, "`subdivisions=1000000000` make .* the memory "
      "budget is"),

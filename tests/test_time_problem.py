@@ -203,3 +203,14 @@ def test_static_waypoints_refused():
         jk.time_optimal([0.5, 0.5, 0.5], limits=Limits(max_jerk=4.0))
     moving = TimeJerkProblem([0.5, 0.5], 1.0, time_weight=1.0).solve()  # v_start = 1
     assert moving.duration > 0 and float(moving.trajectory(0.0, 1)) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("dq", [3e-100, 1e-30, 1e-3, 1e3, 1e50])
+def test_two_waypoints_exact_at_every_scale(dq):
+    """Two waypoints: the cubic law, ``T = (720 dq^2 / k_T)^(1/6)`` exactly, from moves
+    just above the smallest resolved one (half-range 1e-100) to 1e50; a move of 1e-100
+    returned a duration 6 % off (its unit fell back to 1) and is now refused."""
+    sol = TimeJerkProblem([0.0, dq], time_weight=1.0).solve()
+    assert sol.duration == pytest.approx((720 * dq**2) ** (1 / 6), rel=1e-8)
+    with pytest.raises(ValueError, match="`waypoints` spans"):
+        TimeJerkProblem([0.0, 1e-100], time_weight=1.0)

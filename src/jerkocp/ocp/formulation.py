@@ -101,6 +101,11 @@ class Built:
     user_fn: object = None
 
 
+#: below this half-range positions are taken as not moving (a unit's square and fifth
+#: powers would underflow)
+MIN_SCALE = 1e-100
+
+
 def scale_positions(points, extra=()):
     """``(c, r)``: the centre and half-range of the given positions (K, m), widened by
     the magnitudes in ``extra`` (each (m,)), floored so that no joint gets r = 0."""
@@ -113,7 +118,7 @@ def scale_positions(points, extra=()):
     top = float(np.max(r)) if r.size else 0.0
     # below 1e-100 a unit's square and fifth powers of it would underflow: such motions
     # are nothing, and any unit will do (as when nothing moves at all)
-    floor = 1.0 if top < 1e-100 else top * 1e-6
+    floor = 1.0 if top < MIN_SCALE else top * 1e-6
     return c, np.maximum(r, floor)
 
 

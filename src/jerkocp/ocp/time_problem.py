@@ -20,11 +20,11 @@ import scipy.sparse.linalg as spla
 
 from .. import _budget
 from .._spline import ClampedCubicSpline
-from .._validation import as_array, as_count, as_joint_values, as_positive, as_times
+from .._validation import MAX_VALUE, as_array, as_count, as_joint_values, as_positive, as_times
 from ..dynamics import robot_joints
 from .check import Evaluation
 from .constraints import Precheck
-from .formulation import Formulation, Scaling, scale_positions
+from .formulation import MIN_SCALE, Formulation, Scaling, scale_positions
 from .solve import deprecated_settings, solve_checked, split_settings
 from .solvers import RETRIES, SolverSpec
 from .transcription import FREE
@@ -41,6 +41,14 @@ def as_waypoints(waypoints, robot):
     if not np.all(np.isfinite(q)):
         raise ValueError("`waypoints` must contain only finite values.")
     q2 = q[:, None] if q.ndim == 1 else q
+    if np.abs(q2).max() > MAX_VALUE:
+        raise ValueError(f"`waypoints` holds {float(np.abs(q2).max()):g}, beyond {MAX_VALUE:g} "
+                         "in magnitude: the jerk integral (its square) would overflow.")
+    span = float((q2.max(axis=0) - q2.min(axis=0)).max())
+    if 0.0 < span < 2 * MIN_SCALE:
+        raise ValueError(f"`waypoints` spans {span:g} at most, below {2 * MIN_SCALE:g}: "
+                         "the jerk integral (its square over a time to the fifth) would "
+                         "underflow and the timing lose its scale.")
     rm = robot_joints(robot)
     if rm is not None and rm != q2.shape[1]:
         raise ValueError(f"`robot` has {rm} joints but `waypoints` has {q2.shape[1]}.")
