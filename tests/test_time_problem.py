@@ -114,20 +114,26 @@ def test_free_durations_are_never_reported_infeasible(time_weight):
 
 
 def test_ipopt_infeasible_on_free_durations_is_not_a_proof():
-    """A fixed start acceleration with one interval per segment: Ipopt calls it
-    infeasible, yet durations exist that meet it (h = 4 x [1.7033, 1.7988, 0.6991]
-    solves from initial_times). On free durations that verdict is local: a SolverError
-    that says so, never an InfeasibleError."""
+    """A fixed start acceleration with one interval per segment. Ipopt called this
+    feasible problem infeasible from a first guess that missed the acceleration; the
+    guess now meets it, and the default start gives the optimum that the known
+    durations (h = 4 x [1.7033, 1.7988, 0.6991]) give. Where Ipopt still finds nothing
+    (``[0, 1, 0]`` starting with zero acceleration: the start acceleration is positive
+    for every pair of durations), on free durations that verdict is local: a
+    SolverError that says so, never an InfeasibleError."""
     W = np.array([0.085, -0.379, -0.876, 0.205])
     lim = jk.Limits(max_velocity=1.0, max_acceleration=3.0, max_jerk=30.0)
-    with pytest.raises(jk.SolverError, match="local verdict, not a proof") as info:
-        jk.TimeJerkProblem(W, time_weight=1.0, limits=lim, a_start=0.0).solve()
-    assert not isinstance(info.value, jk.InfeasibleError)
+    sol = jk.TimeJerkProblem(W, time_weight=1.0, limits=lim, a_start=0.0).solve()
     t = np.r_[0.0, np.cumsum(4 * np.array([1.7033, 1.7988, 0.6991]))]
-    sol = jk.TimeJerkProblem(W, time_weight=1.0, limits=lim, a_start=0.0,
-                             initial_times=t).solve()
-    assert abs(float(sol.trajectory(0.0, 2))) <= 1e-8
-    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), W, atol=1e-8)
+    known = jk.TimeJerkProblem(W, time_weight=1.0, limits=lim, a_start=0.0,
+                               initial_times=t).solve()
+    assert sol.objective == pytest.approx(known.objective, rel=1e-7)
+    for s in (sol, known):
+        assert abs(float(s.trajectory(0.0, 2))) <= 1e-8
+        np.testing.assert_allclose(s.trajectory(s.waypoint_times), W, atol=1e-8)
+    with pytest.raises(jk.SolverError, match="local verdict, not a proof") as info:
+        jk.TimeJerkProblem([0.0, 1.0, 0.0], time_weight=1.0, a_start=0.0).solve()
+    assert not isinstance(info.value, jk.InfeasibleError)
 
 
 @pytest.mark.parametrize("waypoints, time_weight", [
@@ -214,3 +220,55 @@ def test_two_waypoints_exact_at_every_scale(dq):
     assert sol.duration == pytest.approx((720 * dq**2) ** (1 / 6), rel=1e-8)
     with pytest.raises(ValueError, match="`waypoints` spans"):
         TimeJerkProblem([0.0, 1e-100], time_weight=1.0)
+
+
+def test_fixed_start_acceleration_through_every_node():
+    """Every node a waypoint (subdivisions=1) and ``a_start`` fixed: the start
+    acceleration is set by the durations (zero for ``[0, 1, 2]`` when h1/h2 = 1 +
+    sqrt(2)), so the first guess must find durations that give it; from a guess that
+    did not, Ipopt reported this feasible problem infeasible. Oracle: scipy's clamped
+    CubicSpline on that ratio, the objective minimised over the remaining scale."""
+    from scipy.interpolate import CubicSpline
+    from scipy.optimize import minimize_scalar
+
+    ratio = 1 + np.sqrt(2)
+
+    def spline(h1):
+        return CubicSpline([0.0, h1, h1 + h1 / ratio], [0.0, 1.0, 2.0],
+                           bc_type=((1, 0.0), (1, 0.0)))
+
+    def F(lh):
+        cs = spline(np.exp(lh))
+        return cs.x[-1] + float(np.sum((6 * cs.c[0]) ** 2 * np.diff(cs.x)))
+
+    ref = minimize_scalar(F, bracket=(0.0, 2.0), tol=1e-12)
+    assert abs(spline(np.exp(ref.x))(0.0, 2)) < 1e-12
+    sol = TimeJerkProblem([0.0, 1.0, 2.0], time_weight=1.0, a_start=0.0).solve()
+    assert sol.objective == pytest.approx(ref.fun, rel=1e-8)
+    np.testing.assert_allclose(np.diff(sol.waypoint_times),
+                               [np.exp(ref.x), np.exp(ref.x) / ratio], rtol=1e-5)
+    assert abs(float(sol.trajectory(0.0, 2))) <= 1e-8
+
+
+def test_acceleration_through_gradient():
+    """The adjoint gradient of an end acceleration in the durations against central
+    differences."""
+    from jerkocp.ocp.time_problem import acceleration_through
+
+    rng = np.random.default_rng(0)
+    t = np.r_[0.0, np.cumsum(rng.uniform(0.5, 1.5, 5))]
+    qf = rng.normal(size=(6, 2))
+    vs, ve = np.array([0.2, 0.0]), np.zeros(2)
+    for node in (0, 5):
+        _, g = acceleration_through(t, np.arange(6), qf, vs, ve, node)
+        fd = np.empty_like(g)
+        for k in range(5):
+            hp, hm = np.diff(t), np.diff(t)
+            hp[k] += 1e-6
+            hm[k] -= 1e-6
+            ap = acceleration_through(np.r_[0.0, np.cumsum(hp)], np.arange(6), qf, vs, ve,
+                                      node)[0]
+            am = acceleration_through(np.r_[0.0, np.cumsum(hm)], np.arange(6), qf, vs, ve,
+                                      node)[0]
+            fd[:, k] = (ap - am) / 2e-6
+        np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())

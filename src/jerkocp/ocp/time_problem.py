@@ -156,6 +156,44 @@ def jerk_through(t, fixed, q_fixed, v_start, v_end, a_start=None, a_end=None):
     return J, g
 
 
+def _bil_e(u, w, h):
+    """``u^T (dE/dh_k) w`` for every interval ``k`` (``E = D^T diag(1/h) D``)."""
+    return -np.diff(u) * np.diff(w) / h**2
+
+
+def _bil_k(u, w):
+    """``u^T (dK/dh_k) w`` for every interval ``k`` (eq. 7's tridiagonal ``K``)."""
+    return u[:-1] * (w[:-1] / 3 + w[1:] / 6) + u[1:] * (w[:-1] / 6 + w[1:] / 3)
+
+
+def acceleration_through(t, fixed, q_fixed, v_start, v_end, node):
+    """The acceleration at ``node`` of :func:`spline_through`'s spline (end
+    accelerations free), per joint, and its gradient with respect to the interval
+    durations, ``(m, n-1)``; ``None`` when the conditions over-determine the grid.
+
+    With ``M z = r`` the KKT system (``r`` free of the durations), ``dz/dh_k = -M^-1
+    (dM/dh_k) z``, so the gradient of ``alpha_node = e^T z`` is ``-y^T (dM/dh_k) z`` with
+    ``y = M^-1 e`` (``M`` is symmetric): one more solve, shared by the joints."""
+    fixed = np.asarray(fixed)
+    got = _through_kkt(t, fixed, None, None)
+    sols = _through_solutions(t, fixed, q_fixed, v_start, v_end, None, None)
+    if got is None or sols is None:
+        return None
+    lu, _ = got
+    n = t.size
+    h = np.diff(t)
+    e = np.zeros(lu.shape[0])
+    e[n + node] = 1.0
+    y = lu.solve(e)
+    yq, ya, yl = y[:n], y[n:2 * n], y[2 * n:3 * n]
+    vals, grads = [], []
+    for q, al, lam in sols:
+        vals.append(al[node])
+        grads.append(-(2 * _bil_e(ya, al, h) + _bil_e(yl, q, h) + _bil_k(yl, al)
+                       + _bil_e(yq, lam, h) + _bil_k(ya, lam)))
+    return np.array(vals), np.array(grads)
+
+
 class WaypointProblem(Formulation):
     """What the waypoint problems share: waypoints (fixed node positions) with
     ``subdivisions`` free intervals between them, free interval durations, end states,
@@ -271,8 +309,11 @@ class WaypointProblem(Formulation):
         v = self._v
         fixed = np.arange(0, self.n, k)
         acc = (v["a_start"], v["a_end"])
+        ends = []  # fixed end accelerations the spline through the waypoints cannot take
         if jerk_through(self._grid(h), fixed, self.waypoints, v["v_start"], v["v_end"],
                         *acc) is None:
+            ends = [(node, a) for node, a in ((0, acc[0]), (self.n - 1, acc[1]))
+                    if a is not None]
             acc = (None, None)
         scale = None
 
@@ -298,10 +339,50 @@ class WaypointProblem(Formulation):
                           options={"maxiter": 200, "ftol": 1e-12, "gtol": 1e-9})
         if not (np.isfinite(res.fun) and res.fun <= 1.0):
             return h
+        if ends:
+            res = self._meeting_ends(f, res.x, fixed, ends) or res
         # a segment the optimum would collapse (between equal waypoints) keeps a
         # twentieth of a typical one: Ipopt starts badly from a vanishing interval
         H = np.exp(res.x)
         return np.maximum(H, 0.05 * np.median(H))
+
+    def _meeting_ends(self, f, x0, fixed, ends):
+        """With end accelerations fixed where every node is a waypoint, the spline
+        through them has its end accelerations set by the durations: the balanced
+        durations that also give those accelerations (SLSQP from ``x0``, the gradient
+        by :func:`acceleration_through`), or ``None`` when none are found. The start
+        then meets them, where otherwise Ipopt began far from its constraints and
+        reported feasible problems infeasible."""
+        import scipy.optimize as so
+
+        k = self.subdivisions
+        v = self._v
+        want = np.concatenate([a for _, a in ends])
+        first = self._through(np.exp(x0))
+        unit = max(float(np.abs(first(first.x, 2)).max()), float(np.abs(want).max()),
+                   1e-300)
+
+        def g(x):
+            H = np.exp(x)
+            out, jac = [], []
+            for node, a in ends:
+                got = acceleration_through(self._grid(H), fixed, self.waypoints,
+                                           v["v_start"], v["v_end"], node)
+                if got is None:
+                    return np.full(want.size, np.inf), np.zeros((want.size, x.size))
+                val, grad = got
+                out.append((val - a) / unit)
+                jac.append(H * grad.reshape(grad.shape[0], -1, k).sum(axis=2) / k / unit)
+            return np.concatenate(out), np.vstack(jac)
+
+        with np.errstate(all="ignore"):
+            res = so.minimize(f, x0, jac=True, method="SLSQP",
+                              constraints=[{"type": "eq", "fun": lambda x: g(x)[0],
+                                            "jac": lambda x: g(x)[1]}],
+                              bounds=[(x - 10.0, x + 10.0) for x in x0],
+                              options={"maxiter": 200, "ftol": 1e-14})
+        ok = np.isfinite(res.fun) and np.all(np.abs(g(res.x)[0]) <= 1e-10)
+        return res if ok else None
 
     def _segment_ratios(self, s):
         """Per segment: the uniform slow-down (> 1) or speed-up (< 1) that would bring the
