@@ -98,12 +98,14 @@ def _through_kkt(t, fixed, a_start, a_end):
         return None
 
 
-def _through_solutions(t, fixed, q_fixed, v_start, v_end, a_start, a_end):
+def _through_solutions(t, fixed, q_fixed, v_start, v_end, a_start, a_end, got=None):
     """Per joint, the KKT solution ``(q, alpha, multipliers)`` of the jerk-optimal spline
-    through ``q_fixed`` at ``fixed`` (see :func:`spline_through`); ``None`` when the
-    conditions over-determine the grid."""
+    through ``q_fixed`` at ``fixed`` (see :func:`spline_through`; ``got``: its
+    :func:`_through_kkt`, if at hand); ``None`` when the conditions over-determine the
+    grid."""
     fixed = np.asarray(fixed)
-    got = _through_kkt(t, fixed, a_start, a_end)
+    if got is None:
+        got = _through_kkt(t, fixed, a_start, a_end)
     if got is None:
         return None
     lu, acc = got
@@ -176,8 +178,9 @@ def acceleration_through(t, fixed, q_fixed, v_start, v_end, node):
     ``y = M^-1 e`` (``M`` is symmetric): one more solve, shared by the joints."""
     fixed = np.asarray(fixed)
     got = _through_kkt(t, fixed, None, None)
-    sols = _through_solutions(t, fixed, q_fixed, v_start, v_end, None, None)
-    if got is None or sols is None:
+    sols = None if got is None else _through_solutions(t, fixed, q_fixed, v_start, v_end,
+                                                      None, None, got)
+    if sols is None:
         return None
     lu, _ = got
     n = t.size
@@ -380,7 +383,7 @@ class WaypointProblem(Formulation):
                               constraints=[{"type": "eq", "fun": lambda x: g(x)[0],
                                             "jac": lambda x: g(x)[1]}],
                               bounds=[(x - 10.0, x + 10.0) for x in x0],
-                              options={"maxiter": 200, "ftol": 1e-14})
+                              options={"maxiter": 40, "ftol": 1e-14})
         ok = np.isfinite(res.fun) and np.all(np.abs(g(res.x)[0]) <= 1e-10)
         return res if ok else None
 
