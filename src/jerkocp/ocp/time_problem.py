@@ -343,7 +343,9 @@ class WaypointProblem(Formulation):
         if not (np.isfinite(res.fun) and res.fun <= 1.0):
             return h
         if ends:
-            res = self._meeting_ends(f, res.x, fixed, ends) or res
+            met = self._meeting_ends(f, res.x, fixed, ends)
+            if met is not None:  # durations that give the end accelerations: kept as
+                return np.exp(met.x)  # they are, a floor would break the equality
         # a segment the optimum would collapse (between equal waypoints) keeps a
         # twentieth of a typical one: Ipopt starts badly from a vanishing interval
         H = np.exp(res.x)
