@@ -272,3 +272,18 @@ def test_acceleration_through_gradient():
                                       node)[0]
             fd[:, k] = (ap - am) / 2e-6
         np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())
+
+
+def test_fixed_start_acceleration_with_a_short_segment():
+    """The durations that give the asked start acceleration include a short middle
+    segment (h = [2.0917, 0.0627, 20.679]); a floor on short segments applied after the
+    search broke the equality and Ipopt gave up. Reference: scipy's clamped CubicSpline
+    and SLSQP on the log-durations, from several starts (objective 1173.03155)."""
+    W = [0.12664707101879102, -0.5747997306920205, -0.8359220383566655,
+         -0.7943833394555839]
+    a0 = 2.894488814299443
+    sol = TimeJerkProblem(W, time_weight=9.409409333582445, a_start=a0).solve()
+    assert sol.objective == pytest.approx(1173.03155, rel=1e-8)
+    np.testing.assert_allclose(np.diff(sol.waypoint_times), [2.091651, 0.0626836, 20.679306],
+                               rtol=1e-5)
+    assert float(sol.trajectory(0.0, 2)) == pytest.approx(a0, abs=1e-8)
