@@ -287,3 +287,21 @@ def test_fixed_start_acceleration_with_a_short_segment():
     np.testing.assert_allclose(np.diff(sol.waypoint_times), [2.091651, 0.0626836, 20.679306],
                                rtol=1e-5)
     assert float(sol.trajectory(0.0, 2)) == pytest.approx(a0, abs=1e-8)
+
+
+def test_fixed_start_accelerations_of_three_joints():
+    """Three joints with a moving start and their own start accelerations: the search
+    for durations that give them is nonconvex, and from the balanced durations alone it
+    found none (SolverError). Reference: scipy's clamped CubicSpline and SLSQP on the
+    log-durations from several starts (objective 157.498938)."""
+    W = [[-0.968599064359337, -0.6246208462361407, 0.7157801290822499],
+         [-0.8476027314643715, -0.5978195111091518, 0.2602019987461335],
+         [-0.8028757329580514, -0.6955911909794006, -0.639509985174582],
+         [-0.7361432239640164, 0.9682339591979114, 0.5303064223618792],
+         [-0.49306417051890516, -0.01875803242100216, -0.5778345302775465]]
+    vs = [-0.27902909681109755, 0.8262505895692784, -0.8744665969462941]
+    a0 = [1.7034460594839853, -2.348855072947287, 2.3354405593058214]
+    sol = TimeJerkProblem(W, vs, time_weight=0.5755415167503272, a_start=a0).solve()
+    assert sol.objective == pytest.approx(157.498938, rel=1e-8)
+    np.testing.assert_allclose(sol.trajectory(0.0, 2), a0, atol=1e-8)
+    np.testing.assert_allclose(sol.trajectory(0.0, 1), vs, atol=1e-8)

@@ -80,6 +80,8 @@ def _through_kkt(t, fixed, a_start, a_end):
     kr, kc, kv = _tridiagonal(k0, h / 6)
     acc = [(i, a) for i, a in ((0, a_start), (n - 1, a_end)) if a is not None]
     nf, na = fixed.size, len(acc)
+    if nf + na > n:  # the node values are the spline's only freedom: over-determined,
+        return None  # which a near-singular factorisation need not notice
     c0 = 2 * n  # first constraint row
     rows = [n + er, c0 + er, c0 + kr,
             c0 + n + np.arange(nf), c0 + n + nf + np.arange(na)]
@@ -195,6 +197,13 @@ def acceleration_through(t, fixed, q_fixed, v_start, v_end, node):
         grads.append(-(2 * _bil_e(ya, al, h) + _bil_e(yl, q, h) + _bil_k(yl, al)
                        + _bil_e(yq, lam, h) + _bil_k(ya, lam)))
     return np.array(vals), np.array(grads)
+
+
+#: restarts of the first guess's search for durations that give fixed end
+#: accelerations, and the most segments for which they are made (each search on 100
+#: segments takes seconds)
+ENDS_RESTARTS = 5
+ENDS_RESTART_SEGMENTS = 30
 
 
 class WaypointProblem(Formulation):
@@ -343,9 +352,16 @@ class WaypointProblem(Formulation):
         if not (np.isfinite(res.fun) and res.fun <= 1.0):
             return h
         if ends:
-            met = self._meeting_ends(f, res.x, fixed, ends)
-            if met is not None:  # durations that give the end accelerations: kept as
-                return np.exp(met.x)  # they are, a floor would break the equality
+            # the equality is nonconvex in the durations: from the balanced durations,
+            # then (few segments: each search is cheap) from seeded log-normal
+            # perturbations of them, the first search that meets it
+            rng = np.random.default_rng(0)
+            tries = 1 + (ENDS_RESTARTS if x0.size <= ENDS_RESTART_SEGMENTS else 0)
+            for attempt in range(tries):
+                start = res.x + (rng.normal(size=x0.size) if attempt else 0.0)
+                met = self._meeting_ends(f, start, fixed, ends)
+                if met is not None:  # durations that give the end accelerations: kept
+                    return np.exp(met.x)  # as they are, a floor would break them
         # a segment the optimum would collapse (between equal waypoints) keeps a
         # twentieth of a typical one: Ipopt starts badly from a vanishing interval
         H = np.exp(res.x)
