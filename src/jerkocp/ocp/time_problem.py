@@ -402,7 +402,11 @@ class WaypointProblem(Formulation):
                                             "jac": lambda x: g(x)[1]}],
                               bounds=[(x - 10.0, x + 10.0) for x in x0],
                               options={"maxiter": 40, "ftol": 1e-14})
-        ok = np.isfinite(res.fun) and np.all(np.abs(g(res.x)[0]) <= 1e-10)
+        # met, and not by durations the objective finds absurd (ten times the balanced
+        # value, or at the search's bounds: a start Ipopt cannot even make consistent)
+        ok = (np.isfinite(res.fun) and res.fun <= 10.0 * f(x0)[0]
+              and np.all(np.abs(res.x - x0) < 9.9)
+              and np.all(np.abs(g(res.x)[0]) <= 1e-10))
         return res if ok else None
 
     def _segment_ratios(self, s):
