@@ -132,16 +132,22 @@ def fresh_build():
     jk.ocp.solvers.BUILT.clear()
 
 
+def first_and_median(solve, repeat):
+    """``(result, first, median)``: the result and wall time of a first call of
+    ``solve()`` (jerkocp's NLP built anew), and the median of ``repeat`` more."""
+    fresh_build()
+    t0 = time.perf_counter()
+    result = solve()
+    first = time.perf_counter() - t0
+    return result, first, timeit(solve, repeat=repeat, number=1, warmup=0)
+
+
 def run_planner(solve, case, repeat, keep_profile=False):
     """Wall time of the first call of ``solve()`` (for jerkocp with its NLP built anew:
     build + solve), the median of ``repeat`` more (the whole call a user makes, up to a
     trajectory object; the 1 kHz sampling is not timed), and the metrics of its plan."""
     try:
-        fresh_build()
-        t0 = time.perf_counter()
-        plan = solve()  # also the warm-up
-        first = time.perf_counter() - t0
-        t = timeit(solve, repeat=repeat, number=1, warmup=0)
+        plan, first, t = first_and_median(solve, repeat)
         out = measure(plan, case, keep_profile)
     except ImportError as exc:
         return {"error": f"not installed ({exc.name})"}
@@ -379,11 +385,7 @@ def torque_case(repeat):
         return jk.time_optimal(wp, limits=lim, robot=model)
 
     solve()  # compiles the kernels if they are not cached yet
-    fresh_build()
-    t0 = time.perf_counter()
-    sol = solve()
-    first = time.perf_counter() - t0
-    t = timeit(solve, repeat=repeat, number=1, warmup=0)
+    sol, first, t = first_and_median(solve, repeat)
     traj = sol.trajectory
     ts = np.unique(np.r_[np.arange(0.0, sol.duration, DT), traj.x])
     data = model.createData()

@@ -64,6 +64,12 @@ def _tridiagonal(d0, d1):
     return (np.r_[i, k, k + 1], np.r_[i, k + 1, k], np.r_[d0, d1, d1])
 
 
+def _overdetermined(n, fixed, accelerations):
+    """Whether fixed node values and end accelerations (``None``: free) exceed the
+    freedom of the spline through them, its ``n`` node values."""
+    return len(fixed) + sum(a is not None for a in accelerations) > n
+
+
 def _through_kkt(t, fixed, a_start, a_end):
     """The KKT matrix of :func:`spline_through`'s problem, factorised, and the nodes
     whose accelerations are fixed; ``None`` when it is singular (over-determined).
@@ -80,8 +86,8 @@ def _through_kkt(t, fixed, a_start, a_end):
     kr, kc, kv = _tridiagonal(k0, h / 6)
     acc = [(i, a) for i, a in ((0, a_start), (n - 1, a_end)) if a is not None]
     nf, na = fixed.size, len(acc)
-    if nf + na > n:  # the node values are the spline's only freedom: over-determined,
-        return None  # which a near-singular factorisation need not notice
+    if _overdetermined(n, fixed, (a_start, a_end)):  # by count, which a near-singular
+        return None  # factorisation need not notice
     c0 = 2 * n  # first constraint row
     rows = [n + er, c0 + er, c0 + kr,
             c0 + n + np.arange(nf), c0 + n + nf + np.arange(na)]
@@ -239,16 +245,17 @@ class WaypointProblem(Formulation):
             raise ValueError(f"{nw} waypoints with `subdivisions={self.subdivisions}` leave "
                              f"{free} free variables for {fixed_acc} fixed end accelerations; "
                              "raise `subdivisions`.")
-        rest = [self._v[k] for k in ("v_start", "v_end", "a_start", "a_end")]
-        if (self.n - 1 <= 2 and not any(x is None or np.any(x != 0) for x in rest)
-                and np.any(q2 != q2[0])):
+        moves = bool(np.any(q2 != q2[0]))
+        still = not (np.any(self._v["v_start"]) or np.any(self._v["v_end"]))
+        accs = [self._v["a_start"], self._v["a_end"]]
+        if (self.n - 1 <= 2 and moves and still
+                and all(a is not None and not np.any(a) for a in accs)):
             raise ValueError(
                 f"{nw} waypoints with `subdivisions={self.subdivisions}` give "
                 f"{self.n - 1} spline interval(s): at rest with zero accelerations at "
                 "both ends a move needs at least 3 (the jerk profile +j, -j, +j); raise "
                 "`subdivisions`, or free `a_start` / `a_end`.")
-        moving = [x for x in rest if x is not None]
-        if np.all(q2 == q2[0]) and not any(np.any(x != 0) for x in moving):
+        if not moves and still and all(a is None or not np.any(a) for a in accs):
             raise ValueError("`waypoints` are all equal and the ends are at rest: there is "
                              "no motion to time (the shortest takes no time).")
         self._guess_cache = None
@@ -322,8 +329,7 @@ class WaypointProblem(Formulation):
         fixed = np.arange(0, self.n, k)
         acc = (v["a_start"], v["a_end"])
         ends = []  # fixed end accelerations the spline through the waypoints cannot take
-        if jerk_through(self._grid(h), fixed, self.waypoints, v["v_start"], v["v_end"],
-                        *acc) is None:
+        if _overdetermined(self.n, fixed, acc):
             ends = [(node, a) for node, a in ((0, acc[0]), (self.n - 1, acc[1]))
                     if a is not None]
             acc = (None, None)
@@ -352,16 +358,9 @@ class WaypointProblem(Formulation):
         if not (np.isfinite(res.fun) and res.fun <= 1.0):
             return h
         if ends:
-            # the equality is nonconvex in the durations: from the balanced durations,
-            # then (few segments: each search is cheap) from seeded log-normal
-            # perturbations of them, the first search that meets it
-            rng = np.random.default_rng(0)
-            tries = 1 + (ENDS_RESTARTS if x0.size <= ENDS_RESTART_SEGMENTS else 0)
-            for attempt in range(tries):
-                start = res.x + (rng.normal(size=x0.size) if attempt else 0.0)
-                met = self._meeting_ends(f, start, fixed, ends)
-                if met is not None:  # durations that give the end accelerations: kept
-                    return np.exp(met.x)  # as they are, a floor would break them
+            met = self._meeting_ends(f, res.x, fixed, ends)
+            if met is not None:  # durations that give the end accelerations: kept as
+                return met  # they are, a floor would break the equality
         # a segment the optimum would collapse (between equal waypoints) keeps a
         # twentieth of a typical one: Ipopt starts badly from a vanishing interval
         H = np.exp(res.x)
@@ -370,10 +369,14 @@ class WaypointProblem(Formulation):
     def _meeting_ends(self, f, x0, fixed, ends):
         """With end accelerations fixed where every node is a waypoint, the spline
         through them has its end accelerations set by the durations: the balanced
-        durations that also give those accelerations (SLSQP from ``x0``, the gradient
-        by :func:`acceleration_through`), or ``None`` when none are found. The start
-        then meets them, where otherwise Ipopt began far from its constraints and
-        reported feasible problems infeasible."""
+        durations that also give those accelerations, or ``None`` when none are found.
+        The start then meets them, where otherwise Ipopt began far from its constraints
+        and reported feasible problems infeasible.
+
+        SLSQP on the log-durations, the gradient by :func:`acceleration_through`. The
+        equality is nonconvex in the durations: the search starts from the balanced
+        durations ``x0``, then (few segments: each search is cheap) from seeded
+        log-normal perturbations of them, and the first that meets it is taken."""
         import scipy.optimize as so
 
         k = self.subdivisions
@@ -382,32 +385,44 @@ class WaypointProblem(Formulation):
         first = self._through(np.exp(x0))
         unit = max(float(np.abs(first(first.x, 2)).max()), float(np.abs(want).max()),
                    1e-300)
+        memo = {}
 
-        def g(x):
-            H = np.exp(x)
+        def g(x):  # residuals and their Jacobian, once per point (SLSQP asks for both)
+            key = x.tobytes()
+            if key not in memo:
+                memo.clear()
+                memo[key] = residuals(np.exp(x))
+            return memo[key]
+
+        def residuals(H):
             out, jac = [], []
             for node, a in ends:
                 got = acceleration_through(self._grid(H), fixed, self.waypoints,
                                            v["v_start"], v["v_end"], node)
                 if got is None:
-                    return np.full(want.size, np.inf), np.zeros((want.size, x.size))
+                    return np.full(want.size, np.inf), np.zeros((want.size, H.size))
                 val, grad = got
                 out.append((val - a) / unit)
                 jac.append(H * grad.reshape(grad.shape[0], -1, k).sum(axis=2) / k / unit)
             return np.concatenate(out), np.vstack(jac)
 
-        with np.errstate(all="ignore"):
-            res = so.minimize(f, x0, jac=True, method="SLSQP",
-                              constraints=[{"type": "eq", "fun": lambda x: g(x)[0],
-                                            "jac": lambda x: g(x)[1]}],
-                              bounds=[(x - 10.0, x + 10.0) for x in x0],
-                              options={"maxiter": 40, "ftol": 1e-14})
-        # met, and not by durations the objective finds absurd (ten times the balanced
-        # value, or at the search's bounds: a start Ipopt cannot even make consistent)
-        ok = (np.isfinite(res.fun) and res.fun <= 10.0 * f(x0)[0]
-              and np.all(np.abs(res.x - x0) < 9.9)
-              and np.all(np.abs(g(res.x)[0]) <= 1e-10))
-        return res if ok else None
+        cons = [{"type": "eq", "fun": lambda x: g(x)[0], "jac": lambda x: g(x)[1]}]
+        rng = np.random.default_rng(0)
+        tries = 1 + (ENDS_RESTARTS if x0.size <= ENDS_RESTART_SEGMENTS else 0)
+        for attempt in range(tries):
+            start = x0 + (rng.normal(size=x0.size) if attempt else 0.0)
+            with np.errstate(all="ignore"):
+                res = so.minimize(f, start, jac=True, method="SLSQP", constraints=cons,
+                                  bounds=[(x - 10.0, x + 10.0) for x in start],
+                                  options={"maxiter": 40, "ftol": 1e-14})
+            # met, and not by durations the objective finds absurd (ten times the
+            # value at the start, or at the search's bounds: a start Ipopt cannot
+            # even make consistent)
+            if (np.isfinite(res.fun) and res.fun <= 10.0 * f(start)[0]
+                    and np.all(np.abs(res.x - start) < 9.9)
+                    and np.all(np.abs(g(res.x)[0]) <= 1e-10)):
+                return np.exp(res.x)
+        return None
 
     def _segment_ratios(self, s):
         """Per segment: the uniform slow-down (> 1) or speed-up (< 1) that would bring the

@@ -51,8 +51,7 @@ def compiled_solver(tr, f, rest, torque_block, spec, label="the robot"):
     free = tr.timing == FREE
     if free:  # z(w) nonlinear: its value, Jacobian and curvature as functions of w
         mu = ca.MX.sym("mu", zvec.numel())
-        ZF = ca.Function("z", [tr.w], [zvec]).expand()
-        ZJ = ca.Function("dz", [tr.w], [ca.jacobian(zvec, tr.w)]).expand()
+        ZF = ca.Function("z", [tr.w], [zvec, ca.jacobian(zvec, tr.w)]).expand()
         ZH = ca.Function("d2z", [tr.w, mu],
                          [ca.triu(ca.hessian(ca.dot(mu, zvec), tr.w)[0])]).expand()
     else:
@@ -75,8 +74,8 @@ def compiled_solver(tr, f, rest, torque_block, spec, label="the robot"):
     LF = ca.MX.sym("lam_f")
     LG = ca.MX.sym("lam_g", n_rest + m * N)
     if free:
-        Wx = ZJ(X)
-        Zx = ca.reshape(ZF(X), 3 * m + 1, N)
+        zx, Wx = ZF(X)
+        Zx = ca.reshape(zx, 3 * m + 1, N)
     else:
         Zx = ca.reshape(ca.mtimes(Wx, X) + z0, 3 * m + 1, N)
     Kx = ca.repmat(KP, 1, N)
