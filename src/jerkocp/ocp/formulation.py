@@ -99,6 +99,7 @@ class Built:
     tr: Transcription
     user_rows: list = field(default_factory=list)
     user_fn: object = None
+    keep: object = None
 
 
 #: below this half-range positions are taken as not moving (a unit's square and fifth
@@ -404,13 +405,33 @@ class Formulation:
                 f, g = fg(w, p)
             qp = (torque_kind is None and self.timing == FIXED
                   and bool(ca.is_linear(g, w)) and bool(ca.is_linear(ca.gradient(f, w), w)))
+            derivatives = self._numpy_derivatives(tr, spec, torque_kind)
             with solver_errors(spec):
-                solver = spec.build({"x": w, "p": p, "f": f, "g": g}, qp)
+                solver = spec.build({"x": w, "p": p, "f": f, "g": g}, qp, **derivatives)
             built = Built(solver, tr, user_rows)
+            built.keep = derivatives  # the callbacks live as long as the solver
         if self._user_g:
             built.user_fn = ca.Function("jk_user_rows", [tr.w, tr.p], [ca.vertcat(
                 *[ca.vec(b.expr) for b in tr.blocks if b.kind == "user"])])
         return built
+
+    def _objective_terms(self):
+        """Which of ``"time"`` (``kt T``) and ``"jerk"`` (``sum_j wn_j J_j``) make the
+        objective of :meth:`_objective`, for the problems whose objective is only
+        those (the waypoint problems); ``None`` for the others."""
+        return None
+
+    def _numpy_derivatives(self, tr, spec, torque_kind):
+        """``nlpsol`` options with numpy derivative functions for the free-duration
+        problems made only of polynomial rows (:mod:`~jerkocp.ocp.derivatives`); ``{}``
+        for the others, whose derivatives CasADi builds."""
+        terms = self._objective_terms()
+        if not (spec.nlp and self.timing == FREE and terms and torque_kind is None
+                and not self._user_g and not self._user_f):
+            return {}
+        from .derivatives import numpy_derivatives
+
+        return numpy_derivatives(tr, terms) or {}
 
     def _label(self):
         return getattr(self._model, "name", None) or "the robot"

@@ -216,10 +216,11 @@ class SolverSpec:
         """Whether the library capped Ipopt's restoration phase (a retry may follow)."""
         return "resto.max_iter" in self.options and "resto.max_iter" not in self.given
 
-    def build(self, problem, is_qp):
-        """An ``nlpsol`` (Ipopt) or ``qpsol`` (a QP plugin) for the problem dict."""
+    def build(self, problem, is_qp, **extra):
+        """An ``nlpsol`` (Ipopt) or ``qpsol`` (a QP plugin) for the problem dict;
+        ``extra``: more ``nlpsol`` options (derivative functions)."""
         if self.nlp:
-            return ca.nlpsol("jerkocp", "ipopt", problem, nlpsol_options(self, is_qp))
+            return ca.nlpsol("jerkocp", "ipopt", problem, nlpsol_options(self, is_qp, **extra))
         if not is_qp:
             raise ValueError(f"`solver={self.name!r}` needs a QP: the objective must be "
                              "quadratic and every constraint linear.")

@@ -83,10 +83,12 @@ class TimeOptimalProblem(WaypointProblem):
         return super()._structure() + (self._phase,)
 
     def _objective(self, tr):
-        J = ca.dot(tr.param("wn"), tr.jerk_integrals())
         if self._phase == "time":
             return tr.param("kt") * tr.duration()
-        return J
+        return ca.dot(tr.param("wn"), tr.jerk_integrals())
+
+    def _objective_terms(self):
+        return ("time",) if self._phase == "time" else ("jerk",)
 
     def _extra_blocks(self, tr):
         tr.tie_durations(self.subdivisions)

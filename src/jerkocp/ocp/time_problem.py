@@ -635,6 +635,9 @@ class TimeJerkProblem(WaypointProblem):
     def _objective(self, tr):
         return ca.dot(tr.param("wn"), tr.jerk_integrals()) + tr.param("kt") * tr.duration()
 
+    def _objective_terms(self):
+        return ("time", "jerk")
+
     def _scaling(self, settings):
         h = self._guess_durations()
         T0 = self._time_unit(float(np.sum(h)))

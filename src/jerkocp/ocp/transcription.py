@@ -286,7 +286,8 @@ class Transcription:
         expr = self.hull_points(order, intervals)
         if self.timing == SCALED and order:
             expr = expr / self.s**order
-        self.add_block(kind, "hull", expr, order)
+        ivs = np.arange(self.n - 1) if intervals is None else np.asarray(intervals, dtype=int)
+        self.add_block(kind, "hull", expr, order, intervals=ivs, hull_order=order)
 
     def tie_durations(self, k):
         """Make the ``k`` intervals of every segment (``k`` consecutive intervals) equally
@@ -296,7 +297,7 @@ class Transcription:
         ni = self.n - 1
         first = np.arange(ni).reshape(-1, k)[:, :-1].ravel()
         self.add_block("tie", "durations", self.D[:, list(first)] - self.D[:, list(first + 1)],
-                       None)
+                       None, first=first)
 
     # -- assembly ----------------------------------------------------------------------
     def g(self, blocks=None):

@@ -1,0 +1,243 @@
+"""The rows of a free-timing transcription as polynomials, evaluated with numpy.
+
+Every row of the spline relations, the Bernstein hull bounds, the ties of durations and
+the duration cap (:mod:`~jerkocp.ocp.transcription`) is a sum of terms ``c d^p y``: a
+coefficient, a power ``p <= 4`` of one interval's duration ``d`` and one decision
+variable ``y`` (or the constant 1). The rows, their Jacobian and the Hessian of
+``lambda^T g`` are then a few vectorised numpy operations over the list of terms, with
+no symbolic build: what :mod:`~jerkocp.ocp.interior` needs to solve the waypoint
+problems in milliseconds. The objective of those problems, ``kt sum_k d_k + sum_jk
+wn_j u_jk^2 d_k`` (the duration and the weighted jerk integrals, eq. (12)), is
+:class:`WaypointObjective`.
+
+:meth:`PolyRows.from_transcription` returns ``None`` for a block it does not know (a
+user's rows, torque samples): such problems keep the CasADi route.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["PolyRows", "WaypointObjective"]
+
+
+def _state_terms(which, f):
+    """``(variable, coefficient, power of d)`` of the state at fraction ``f`` of an
+    interval: ``q + f d v + (f d)^2 a / 2 + (f d)^3 u / 6`` and its derivatives."""
+    if which == "q":
+        return [("q", 1.0, 0), ("v", f, 1), ("a", f * f / 2, 2), ("u", f**3 / 6, 3)]
+    if which == "v":
+        return [("v", 1.0, 0), ("a", f, 1), ("u", f * f / 2, 2)]
+    return [("a", 1.0, 0), ("u", f, 1)]
+
+
+class _Terms:
+    """A growing list of terms ``coef d^p y`` on rows (arrays appended, joined once)."""
+
+    def __init__(self):
+        self.parts = []
+
+    def add(self, row, coef, dvar, power, y):
+        row = np.asarray(row, dtype=np.int64).ravel()
+        size = row.size
+
+        def flat(x, dtype):
+            return np.broadcast_to(np.asarray(x, dtype).ravel(), (size,))
+
+        self.parts.append((row, flat(coef, float), flat(dvar, np.int64),
+                           np.full(size, power, dtype=np.int64), flat(y, np.int64)))
+
+    def join(self):
+        return [np.concatenate([p[i] for p in self.parts]) for i in range(5)]
+
+
+class PolyRows:
+    """Rows ``g(w)`` as sums of terms ``coef * w[dvar]**power * w[y]`` (``y = -1``: 1;
+    ``power = 0``: no duration factor).
+
+    Parameters
+    ----------
+    n_w, n_rows : int
+        Decision variables and rows.
+    row, coef, dvar, power, y : ndarray
+        One entry per term.
+    """
+
+    def __init__(self, n_w, n_rows, row, coef, dvar, power, y):
+        self.n_w, self.n_rows = int(n_w), int(n_rows)
+        self.row, self.coef = row, coef
+        self.dvar, self.power, self.y = dvar, power, y
+        self._has_d = power > 0
+        self._has_y = y >= 0
+        two = power >= 2
+        # the Jacobian's entries: d/dy of the terms with a variable, d/dd of the terms
+        # with a duration factor
+        self.jac_rows = np.concatenate([row[self._has_y], row[self._has_d]])
+        self.jac_cols = np.concatenate([y[self._has_y], dvar[self._has_d]])
+        # the Hessian's entries (each unordered pair once): (d, y) and (d, d)
+        hy = self._has_d & self._has_y
+        self._hy, self._two = hy, two
+        self.hess_rows = np.concatenate([dvar[hy], dvar[two]])
+        self.hess_cols = np.concatenate([y[hy], dvar[two]])
+        # powers of the durations by table lookup (an integer power per term is slow):
+        # the durations in use, and each term's position among them (0: no duration)
+        self._dvars, pos = np.unique(np.where(dvar >= 0, dvar, -1), return_inverse=True)
+        if self._dvars.size and self._dvars[0] == -1:
+            self._dvars = self._dvars[1:]
+            pos = pos - 1
+        self._dpos = np.where(dvar >= 0, pos, self._dvars.size)
+        self._cache = (None, None)
+
+    # -- construction from a transcription ---------------------------------------------
+    @classmethod
+    def from_transcription(cls, tr):
+        """The rows of ``tr.g()`` (a free-timing :class:`Transcription`), in its order;
+        ``None`` when a block is not one of the relations, hulls, ties or the cap."""
+        if tr.timing != "free":
+            return None
+        m, ni = tr.m, tr.n - 1
+        idx = {k: tr.index(k) for k in "qvau"}
+        dix = tr.index("d")
+        terms = _Terms()
+        j, k = np.meshgrid(np.arange(m), np.arange(ni), indexing="ij")  # (m, ni)
+        base = 3 * m * k + j
+        d = dix[k]
+        # the relations x_{k+1} - step(x_k, u_k, d_k), rows q, v, a of interval k
+        for r, which in enumerate("qva"):
+            row = base + r * m
+            terms.add(row, 1.0, -1, 0, idx[which][j, k + 1])
+            for var, c, p in _state_terms(which, 1.0):
+                terms.add(row, -c, d, p, idx[var][j, k])
+        off = 3 * m * ni
+        for block in tr.blocks:
+            if block.kind == "tie":
+                first = np.asarray(block.meta["first"])
+                rows = off + np.arange(first.size)
+                terms.add(rows, 1.0, dix[first], 1, -1)
+                terms.add(rows, -1.0, dix[first + 1], 1, -1)
+            elif block.kind == "duration" and block.tag == "cap":
+                terms.add(np.full(ni, off), 1.0, dix, 1, -1)
+            elif block.tag == "hull" and "intervals" in block.meta:
+                cls._hull_terms(terms, tr, block, off, idx, dix)
+            else:
+                return None
+            off += block.size
+        row, coef, dvar, power, y = terms.join()
+        return cls(tr.n_w, off, row, coef, dvar, power, y)
+
+    @staticmethod
+    def _hull_terms(terms, tr, block, off, idx, dix):
+        """The Bernstein rows of :meth:`Transcription.hull_points`, in its order."""
+        m, K = tr.m, tr.hull_splits
+        ivs = np.asarray(block.meta["intervals"], dtype=int)
+        nh = ivs.size
+        cuts = np.arange(K + 1) / K
+        # each row block: (state, fraction, factor, powers of the piece's width d / K)
+        blocks = []
+        for piece in range(K):
+            fa, fb = cuts[piece], cuts[piece + 1]
+            if block.meta["hull_order"] == 1:
+                blocks.append([("v", fa, 1.0, 0), ("a", fa, 0.5, 1)])
+                if piece + 1 < K:
+                    blocks.append([("v", fb, 1.0, 0)])
+            else:
+                blocks.append([("q", fa, 1.0, 0), ("v", fa, 1.0 / 3, 1)])
+                blocks.append([("q", fb, 1.0, 0), ("v", fb, -1.0 / 3, 1)])
+                if piece + 1 < K:
+                    blocks.append([("q", fb, 1.0, 0)])
+        j, i = np.meshgrid(np.arange(m), np.arange(nh), indexing="ij")
+        k = ivs[i]
+        for b, parts in enumerate(blocks):
+            row = off + (b * nh + i) * m + j
+            for which, f, factor, wpow in parts:
+                for var, c, p in _state_terms(which, f):
+                    terms.add(row, c * factor / K**wpow, dix[k], p + wpow, idx[var][j, k])
+
+    # -- evaluation -------------------------------------------------------------------
+    def _parts(self, w):
+        """``(d^p, p d^(p-1), p (p-1) d^(p-2), y)`` per term at ``w`` (kept for the
+        last ``w``)."""
+        key, parts = self._cache
+        if key is not None and key.shape == w.shape and np.array_equal(key, w):
+            return parts
+        d = np.append(w[self._dvars], 1.0)
+        table = np.vstack([np.ones_like(d), d, d * d, d**3, d**4])
+        p, at = self.power, self._dpos
+        d0 = table[p, at]
+        d1 = p * table[np.maximum(p - 1, 0), at]
+        d2 = p * (p - 1) * table[np.maximum(p - 2, 0), at]
+        yval = np.where(self._has_y, w[self.y], 1.0)
+        parts = (d0, d1, d2, yval)
+        self._cache = (w.copy(), parts)
+        return parts
+
+    def values(self, w):
+        """``g(w)`` (n_rows,)."""
+        d0, _, _, yval = self._parts(w)
+        return np.bincount(self.row, self.coef * d0 * yval, minlength=self.n_rows)
+
+    def jacobian_values(self, w):
+        """The values at ``(jac_rows, jac_cols)`` (duplicates are summed)."""
+        d0, d1, _, yval = self._parts(w)
+        hy, hd = self._has_y, self._has_d
+        return np.concatenate([self.coef[hy] * d0[hy], self.coef[hd] * d1[hd] * yval[hd]])
+
+    def hessian_values(self, w, lam):
+        """The values of ``sum_r lam_r grad^2 g_r`` at ``(hess_rows, hess_cols)``
+        (each off-diagonal pair once; duplicates are summed)."""
+        _, d1, d2, yval = self._parts(w)
+        lc = lam[self.row] * self.coef
+        hy, two = self._hy, self._two
+        return np.concatenate([lc[hy] * d1[hy], lc[two] * d2[two] * yval[two]])
+
+
+class WaypointObjective:
+    """``kt sum_k d_k + sum_{j,k} wn_j u_jk^2 d_k`` of a free-timing transcription (the
+    duration and the weighted jerk integrals; ``terms`` says which of ``"time"`` and
+    ``"jerk"`` the objective has), with ``kt`` and ``wn`` read from the parameters."""
+
+    def __init__(self, tr, terms=("time", "jerk")):
+        if not set(terms) <= {"time", "jerk"} or not terms:
+            raise ValueError(f"unknown objective terms {terms!r}")
+        self.time, self.jerk = "time" in terms, "jerk" in terms
+        self.d = tr.index("d")
+        self.u = tr.index("u")  # (m, ni)
+        self._kt = tr._slots["kt"]
+        self._wn = tr._slots["wn"]
+        m, ni = self.u.shape
+        if self.jerk:
+            self.hess_rows = np.concatenate([self.u.ravel(),
+                                             np.broadcast_to(self.d, (m, ni)).ravel()])
+            self.hess_cols = np.concatenate([self.u.ravel(), self.u.ravel()])
+        else:
+            self.hess_rows = self.hess_cols = np.zeros(0, dtype=np.int64)
+
+    def _weights(self, p):
+        o, _ = self._kt
+        kt = float(p[o]) if self.time else 0.0
+        o, s = self._wn
+        wn = np.asarray(p[o:o + s], dtype=float) if self.jerk else np.zeros(s)
+        return kt, wn
+
+    def value(self, w, p):
+        kt, wn = self._weights(p)
+        u, d = w[self.u], w[self.d]
+        return kt * float(np.sum(d)) + float(np.sum(wn[:, None] * u**2 * d[None, :]))
+
+    def gradient(self, w, p):
+        kt, wn = self._weights(p)
+        u, d = w[self.u], w[self.d]
+        g = np.zeros(w.size)
+        g[self.d] = kt + np.sum(wn[:, None] * u**2, axis=0)
+        g[self.u] = 2.0 * wn[:, None] * u * d[None, :]
+        return g
+
+    def hessian_values(self, w, p, sigma=1.0):
+        """The values at ``(hess_rows, hess_cols)``: ``u u`` and ``d u`` entries."""
+        if not self.jerk:
+            return np.zeros(0)
+        _, wn = self._weights(p)
+        u, d = w[self.u], w[self.d]
+        uu = 2.0 * wn[:, None] * np.broadcast_to(d[None, :], u.shape)
+        du = 2.0 * wn[:, None] * u
+        return sigma * np.concatenate([uu.ravel(), du.ravel()])
