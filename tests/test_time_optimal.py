@@ -227,3 +227,60 @@ def test_compiled_torque_route_equals_the_casadi_graph(monkeypatch):
     assert fast.duration == pytest.approx(plain.duration, rel=1e-9)
     assert fast.iterations == plain.iterations
     assert fast.check.ratios["torque"] <= 1.0 and fast.check.ratios["torque"] > 0.99
+
+
+def _walk(seed):
+    rng = np.random.default_rng(seed)
+    return np.cumsum(rng.normal(scale=0.8, size=(6, 2)), axis=0)
+
+
+WALK_LIMITS = Limits(max_velocity=[0.6, 0.9], max_acceleration=6.0, max_jerk=60.0)
+
+
+def test_first_guess_does_not_run_away():
+    """Retiming each segment towards its own worst limit moves its neighbours' peaks too
+    (the spline through the waypoints is global): on this walk the rounds had stretched
+    the segments to 5.9e3..1.4e8 s, a start 7e7 away from meeting the spline relations
+    in Ipopt's units, which ended in Maximum_Iterations_Exceeded after 3000 iterations.
+    The rounds are now kept by the duration they give once slowed down to the limits."""
+    prob = jk.ocp.time_optimal.TimeOptimalProblem(_walk(3), limits=WALK_LIMITS)
+    h = prob._guess_durations()
+    needs = prob._segment_needs()
+    assert np.all(h <= 10 * needs) and np.all(h >= 0.1 * needs)
+    from jerkocp.ocp.check import check
+    assert not check(prob._through(h), prob.kinds, prob.m, None).violations()
+
+
+@pytest.mark.parametrize("seed", [2, 3, 13])
+def test_random_walks_that_failed_from_a_runaway_guess(seed):
+    """Six waypoints, two joints: 8 of 40 such walks raised SolverError (the iteration
+    limit, or an end acceleration off by 1.2e-6 after a refinement round); every limit
+    now holds on an independent 20 kHz sampling and the waypoints are passed."""
+    wp = _walk(seed)
+    sol = jk.time_optimal(wp, limits=WALK_LIMITS)
+    traj = sol.trajectory
+    np.testing.assert_allclose(traj(sol.waypoint_times), wp, atol=1e-8)
+    t = np.linspace(0.0, sol.duration, int(sol.duration * 20000) + 2)
+    lim = WALK_LIMITS.resolve(2)
+    for nu, bound in ((1, lim.max_velocity), (2, lim.max_acceleration)):
+        assert np.all(np.abs(traj(t, nu)) <= bound * (1 + 1e-6))
+    assert np.all(np.abs(traj.jerks) <= lim.max_jerk * (1 + 1e-6))
+    np.testing.assert_allclose(traj([0.0, sol.duration], 2), 0.0, atol=1e-8)
+
+
+def test_a_walk_whose_old_guess_led_to_a_three_times_longer_motion():
+    """Nine waypoints, five joints: from the run-away guess Ipopt settled in a local
+    optimum of 57.10 s; from the kept round it finds 17.918 s."""
+    wp = np.array([
+        [1.2047, -0.3605, 0.0655, 0.6356, 0.0742], [1.4363, 0.2261, -0.3845, 1.5128, 0.1856],
+        [1.5948, -1.1533, 1.0009, 1.4356, 0.2824], [0.1375, -1.0539, 1.3455, 2.0668, -0.0688],
+        [1.8367, -1.6186, 1.4227, 1.2666, 0.0994], [1.5671, -1.8089, 0.6565, 0.9617, 1.0601],
+        [0.582, -1.5616, -0.3817, 0.8945, 0.2946], [0.44, -1.1037, -0.7589, 1.4948, -0.1105],
+        [0.8714, -0.9777, 0.4842, 0.8285, -1.306]])
+    lim = Limits(max_velocity=[0.359, 2.277, 1.654, 1.744, 1.175],
+                 max_acceleration=[7.254, 3.705, 6.255, 3.451, 1.134],
+                 max_jerk=[59.713, 92.655, 51.288, 13.913, 63.658])
+    sol = jk.time_optimal(wp, limits=lim)
+    assert sol.duration < 18.0
+    assert_limits(sol.trajectory, lim, 5)
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)

@@ -65,12 +65,19 @@ class TimeOptimalProblem(WaypointProblem):
         if self._guess_cache is not None:
             return self._guess_cache
         h = self._stretched(self._segment_needs())
-        for _ in range(6):
+        best, best_T = h, np.inf
+        for _ in range(7):
             lam = self._segment_ratios(self._through(h))
             if not lam.size or np.all(lam == 0):
                 break
-            h = h * np.maximum(lam, 1e-3) ** 0.7
-        self._guess_cache = self._stretched(h)
+            # the duration of these durations once slowed down uniformly to the limits:
+            # the rounds are kept by it, since retiming one segment moves its
+            # neighbours' peaks too (the spline is global) and can run away
+            T = float(np.sum(h)) * max(1.0, float(lam.max()))
+            if T < best_T:
+                best, best_T = h, T
+            h = h * np.clip(lam, 0.5, 2.0) ** 0.7
+        self._guess_cache = self._stretched(best)
         return self._guess_cache
 
     def _guess(self, settings, sc):
