@@ -284,3 +284,43 @@ def test_a_walk_whose_old_guess_led_to_a_three_times_longer_motion():
     assert sol.duration < 18.0
     assert_limits(sol.trajectory, lim, 5)
     np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)
+
+
+def test_repeated_waypoints_are_passed_once():
+    """Consecutive equal waypoints make a segment whose shortest duration is zero, which
+    Ipopt can only approach (Error_In_Step_Computation on about one random walk with
+    repeats in eight); they are merged, and their times repeated."""
+    lim = Limits(max_velocity=1.0, max_acceleration=2.0, max_jerk=10.0)
+    wp = [[0.0, 0.2], [1.0, -0.4], [1.0, -0.4], [1.0, -0.4], [2.0, 0.3]]
+    sol = jk.time_optimal(wp, limits=lim)
+    ref = jk.time_optimal([wp[0], wp[1], wp[4]], limits=lim)
+    assert sol.duration == pytest.approx(ref.duration, rel=1e-9)
+    t = sol.waypoint_times
+    assert t.shape == (5,) and t[1] == t[2] == t[3]
+    np.testing.assert_allclose(sol.trajectory(t), wp, atol=1e-8)
+    # one scalar joint keeps its shape, and a repeat at the start is merged too
+    s1 = jk.time_optimal([0.5, 0.5, 1.5], limits=lim)
+    assert s1.waypoint_times.shape == (3,) and s1.waypoint_times[1] == 0.0
+    assert s1.duration == pytest.approx(jk.time_optimal([0.5, 1.5], limits=lim).duration,
+                                        rel=1e-9)
+    # kept as given when merging would leave too few intervals for the end conditions
+    s2 = jk.time_optimal([0.0, 1.0, 1.0], limits=lim, subdivisions=2)
+    assert s2.waypoint_times[2] > s2.waypoint_times[1]
+    np.testing.assert_allclose(s2.trajectory(s2.waypoint_times), [0.0, 1.0, 1.0], atol=1e-8)
+
+
+@pytest.mark.parametrize("seed", [0, 6, 8, 16, 18, 20])
+def test_random_walks_with_repeats(seed):
+    """Walks with repeated waypoints that ended in SolverError before the merge."""
+    rng = np.random.default_rng([7, seed])
+    n = int(rng.integers(2, 8))
+    m = int(rng.integers(1, 4))
+    wp = np.cumsum(rng.normal(size=(n, m)), axis=0)
+    for i in range(1, n):
+        if rng.random() < 0.4:
+            wp[i] = wp[i - 1]
+    lim = Limits(max_velocity=rng.uniform(0.5, 2), max_acceleration=rng.uniform(1, 5),
+                 max_jerk=rng.uniform(5, 50))
+    sol = jk.time_optimal(wp, limits=lim, subdivisions=int(rng.choice([2, 4])))
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)
+    assert_limits(sol.trajectory, lim, m)

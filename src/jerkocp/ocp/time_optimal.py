@@ -46,6 +46,7 @@ class TimeOptimalProblem(WaypointProblem):
             raise TypeError("`limits` is required: the shortest motion needs limits.")
         self._init_waypoints(waypoints, v_start, v_end, a_start, a_end, limits, robot,
                              subdivisions, initial_times)
+        self._merge_repeats(v_start, v_end, a_start, a_end, limits, robot, subdivisions)
         if not any((k.order in (1, 2, 3) or k.needs_robot)
                    and np.any(np.isfinite(getattr(k, "limit", np.inf)))
                    for k in self.kinds):
@@ -54,6 +55,34 @@ class TimeOptimalProblem(WaypointProblem):
         self._phase = "time"
         self._cap = None
         self._start = None
+
+    def _merge_repeats(self, v_start, v_end, a_start, a_end, limits, robot, subdivisions):
+        """Consecutive equal waypoints are one: the shortest motion passes them at the
+        same instant, a segment of no duration (which Ipopt can only approach, with a
+        KKT matrix going singular: Error_In_Step_Computation on one in eight random walks
+        with repeats). The problem is solved through the distinct waypoints and
+        ``waypoint_times`` repeats their times. Kept as given when the merged path would
+        be refused (too few intervals for the end conditions)."""
+        given = self.waypoints
+        keep = np.r_[True, np.any(given[1:] != given[:-1], axis=1)]
+        if keep.all() or keep.sum() < 2:
+            return
+        state = dict(self.__dict__)
+        times = None
+        if self._h0 is not None:
+            t = self._t0 + np.r_[0.0, np.cumsum(self._h0)]
+            times = t[keep]
+        scalar = self._scalar
+        try:
+            self._init_waypoints(given[keep], v_start, v_end, a_start, a_end, limits,
+                                 robot, subdivisions, times)
+        except ValueError:
+            self.__dict__.clear()
+            self.__dict__.update(state)
+            return
+        self._scalar = scalar
+        self._given_waypoints = given
+        self._wp_index = np.cumsum(keep) - 1
 
     # ------------------------------------------------------------------ the first guess
     def _guess_durations(self):
@@ -88,6 +117,18 @@ class TimeOptimalProblem(WaypointProblem):
     # ------------------------------------------------------------------ Formulation hooks
     def _structure(self):
         return super()._structure() + (self._phase,)
+
+    def _waypoint_times(self, traj):
+        times = super()._waypoint_times(traj)
+        index = getattr(self, "_wp_index", None)
+        return times if index is None else times[index]
+
+    def _precheck_context(self):
+        ctx = super()._precheck_context()
+        given = getattr(self, "_given_waypoints", None)
+        if given is not None:  # the waypoints' names are the caller's indices
+            ctx.points = [(f"waypoints[{k}]", q) for k, q in enumerate(given)]
+        return ctx
 
     def _objective(self, tr):
         if self._phase == "time":
@@ -149,6 +190,8 @@ def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_sta
     ----------
     waypoints : array_like, shape (n,) or (n, n_dof)
         The positions to pass, in order (rows: waypoints, columns: joints), n >= 2.
+        Consecutive equal waypoints are passed once (their ``waypoint_times`` are
+        equal), unless too few spline intervals would remain for the end conditions.
     limits : Limits
         Velocity, acceleration, jerk and position limits, and torque limits with
         ``robot``; at least one of velocity, acceleration, jerk or torque.
