@@ -305,3 +305,31 @@ def test_fixed_start_accelerations_of_three_joints():
     assert sol.objective == pytest.approx(157.498938, rel=1e-8)
     np.testing.assert_allclose(sol.trajectory(0.0, 2), a0, atol=1e-8)
     np.testing.assert_allclose(sol.trajectory(0.0, 1), vs, atol=1e-8)
+
+
+def test_first_guess_optimisations_run_blas_on_one_thread(monkeypatch):
+    """The L-BFGS-B of the balanced durations runs inside a one-thread BLAS limit (its
+    BLAS calls are on a few dozen numbers; a woken thread pool costs more than they do),
+    and the caller's setting is back afterwards."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    import scipy.optimize as so
+
+    def blas_threads():
+        return {i["filepath"]: i["num_threads"] for i in threadpoolctl.threadpool_info()
+                if i["user_api"] == "blas"}
+
+    seen = []
+    orig = so.minimize
+
+    def spy(*args, **kwargs):
+        seen.append(blas_threads())
+        return orig(*args, **kwargs)
+
+    monkeypatch.setattr(so, "minimize", spy)
+    with threadpoolctl.threadpool_limits(2, user_api="blas"):  # the caller's setting
+        before = blas_threads()
+        TimeJerkProblem([[0.0, 0.1], [0.5, -0.2], [0.4, 0.6]], time_weight=0.1).solve()
+        after = blas_threads()
+    assert seen and before and set(before.values()) == {2}
+    assert all(set(s.values()) == {1} for s in seen)
+    assert after == before

@@ -20,6 +20,7 @@ import scipy.sparse.linalg as spla
 
 from .. import _budget
 from .._spline import ClampedCubicSpline
+from .._threads import single_blas_thread
 from .._validation import MAX_VALUE, as_array, as_count, as_joint_values, as_positive, as_times
 from ..dynamics import robot_joints
 from .check import Evaluation
@@ -352,9 +353,10 @@ class WaypointProblem(Formulation):
         if not np.isfinite(F0) or F0 <= 0:
             return h
         scale = F0
-        res = so.minimize(f, x0, jac=True, method="L-BFGS-B",
-                          bounds=[(x - 10.0, x + 10.0) for x in x0],
-                          options={"maxiter": 200, "ftol": 1e-12, "gtol": 1e-9})
+        with single_blas_thread():
+            res = so.minimize(f, x0, jac=True, method="L-BFGS-B",
+                              bounds=[(x - 10.0, x + 10.0) for x in x0],
+                              options={"maxiter": 200, "ftol": 1e-12, "gtol": 1e-9})
         if not (np.isfinite(res.fun) and res.fun <= 1.0):
             return h
         if ends:
@@ -411,7 +413,7 @@ class WaypointProblem(Formulation):
         tries = 1 + (ENDS_RESTARTS if x0.size <= ENDS_RESTART_SEGMENTS else 0)
         for attempt in range(tries):
             start = x0 + (rng.normal(size=x0.size) if attempt else 0.0)
-            with np.errstate(all="ignore"):
+            with np.errstate(all="ignore"), single_blas_thread():
                 res = so.minimize(f, start, jac=True, method="SLSQP", constraints=cons,
                                   bounds=[(x - 10.0, x + 10.0) for x in start],
                                   options={"maxiter": 40, "ftol": 1e-14})
