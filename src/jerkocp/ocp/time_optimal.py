@@ -31,7 +31,8 @@ __all__ = ["TimeOptimalProblem", "time_optimal"]
 
 class TimeOptimalProblem(WaypointProblem):
     """The shortest motion through every waypoint that meets the limits in continuous
-    time, starting and ending in the given state (see :func:`time_optimal`)."""
+    time, starting and ending in the given state (see :func:`time_optimal`).
+    ``waypoints`` holds the waypoints solved through: consecutive equal ones once."""
 
     default_subdivisions = 4
 
