@@ -333,3 +333,32 @@ def test_first_guess_optimisations_run_blas_on_one_thread(monkeypatch):
     assert seen and before and set(before.values()) == {2}
     assert all(set(s.values()) == {1} for s in seen)
     assert after == before
+
+
+@pytest.mark.parametrize("W, a0, tw", [
+    ([[0.0033212360763532857, 0.004124841929920701, -0.004626284684277958],
+      [7.115827039807017e-05, 3.4486632628846066e-05, -5.505251107799584e-05],
+      [153.14597233524694, 19.93989654605779, -141.3462154496636]],
+     [-22.291453320853982, 60.99479227184146, -331.1108223227972], 1.822456321687802e-07),
+    ([[-0.0022605229483215507, 0.0016311904571775753, 0.002044423672463524],
+      [-655.6983854468325, -120.95119659781949, 234.21831918419215],
+      [-2.061838604628861, -0.3544370074440741, 0.1342621282236096]],
+     [739.1276912634613, 306.5440640803802, -563.4347380888399], 4.610567249984417e-08),
+])
+def test_a_spline_that_misses_its_waypoints_is_never_returned(W, a0, tw):
+    """A fixed start acceleration and a tiny price of time make the solve's position
+    unit a T0^2 (1e11 times the path): these results held their relations in it but,
+    evaluated in real time, missed the waypoints by 36 % and 6.3x the largest move,
+    and were returned as solutions. Either a SolverError now, or a spline that passes
+    the waypoints and joins up in position (independent check at the node times)."""
+    W = np.asarray(W)
+    try:
+        sol = TimeJerkProblem(W, time_weight=tw, a_start=a0, subdivisions=2).solve()
+    except jk.SolverError:
+        return
+    traj = sol.trajectory
+    move = np.abs(np.diff(W, axis=0)).max()
+    assert np.abs(traj(sol.waypoint_times) - W).max() <= 1e-6 * move
+    x = traj.x
+    left = np.array([traj(x[i + 1] - 1e-12 * (x[i + 1] - x[i])) for i in range(x.size - 1)])
+    assert np.abs(left - traj(x[1:])).max() <= 1e-6 * move

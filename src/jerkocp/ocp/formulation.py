@@ -264,6 +264,11 @@ class Formulation:
         """What besides the common parts makes two builds differ."""
         return ()
 
+    def _position_unit(self, sc):
+        """Per joint, the position that the joins of the returned spline are measured
+        in (default: the solve's unit)."""
+        return sc.r
+
     def _waypoint_times(self, traj):
         return None
 
@@ -565,20 +570,34 @@ class Formulation:
         f = sc.T0 * s
         c = np.stack([sc.r * u[:, :] / f**3 / 6.0, sc.r * a[:-1] / f**2 / 2.0,
                       sc.r * v[:-1] / f, sc.c + sc.r * q[:-1]])
-        self._joins = self._join_residuals(q, v, a, u, d)
+        last = (sc.c + sc.r * q[-1], sc.r * v[-1] / f, sc.r * a[-1] / f**2)
+        self._joins = self._join_residuals(c, t, last, self._position_unit(sc), sc.r, f)
         if self._scalar:
             c = c[..., 0]
         return ClampedCubicSpline.construct_fast(np.ascontiguousarray(c), t, False, 0)
 
     @staticmethod
-    def _join_residuals(q, v, a, u, d):
-        """How far (scaled units) each piece's end misses the next piece's start."""
-        dd = np.asarray(d, dtype=float)[:, None]
-        qe = q[:-1] + dd * (v[:-1] + dd * (a[:-1] / 2 + dd * u / 6))
-        ve = v[:-1] + dd * (a[:-1] + dd * u / 2)
-        ae = a[:-1] + dd * u
-        return np.concatenate([np.abs(qe - q[1:]).ravel(), np.abs(ve - v[1:]).ravel(),
-                               np.abs(ae - a[1:]).ravel()])
+    def _join_residuals(c, t, last, r_pos, r, f):
+        """How far each piece's end misses the next piece's start (the last piece's,
+        the solver's final state), in position, velocity and acceleration: evaluated on
+        the real-unit cubics that are returned, and divided by ``r_pos`` (positions)
+        and the solve's units ``r / f``, ``r / f^2``. So they measure the spline the
+        user gets, not only the solver's variables: a result that wandered far off in
+        a flat direction (positions of 1e12 on an interval of 6e7 s, where the jerk
+        costs nothing) holds its relations in the solver's units, but its cubics,
+        evaluated in real time, cancel terms of 1e18 and miss the waypoints by
+        millions."""
+        h = np.diff(t)[:, None]
+        c0, c1, c2, c3 = c
+        qe = c3 + h * (c2 + h * (c1 + h * c0))
+        ve = c2 + h * (2.0 * c1 + 3.0 * h * c0)
+        ae = 2.0 * c1 + 6.0 * h * c0
+        q1 = np.vstack([c3[1:], last[0][None]])
+        v1 = np.vstack([c2[1:], last[1][None]])
+        a1 = np.vstack([2.0 * c1[1:], last[2][None]])
+        return np.concatenate([(np.abs(qe - q1) / r_pos).ravel(),
+                               (np.abs(ve - v1) * f / r).ravel(),
+                               (np.abs(ae - a1) * f**2 / r).ravel()])
 
     def check(self, built, numbers, x, traj, settings):
         chk = check(traj, self.kinds, self.m, self._dynamics, settings.check_density)
