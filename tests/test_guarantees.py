@@ -264,3 +264,52 @@ def test_an_infeasible_duration_names_the_shortest_one():
     ok = JerkProblem(np.linspace(0, T * (1 + 1e-6), 5), 0.2, 0.8,
                      limits=Limits(max_velocity=0.31, max_acceleration=0.2)).solve()
     assert ok.check.ratios["acceleration"] <= 1 + 1e-6
+
+
+# The check measures the returned spline's joins in real time, less what float64
+# rounding of its own numbers explains: positions far from zero moved by little, and
+# near-holds, come back (the helper's false positives of the first version of the
+# check); a spline that really misses its waypoints does not (tests/test_time_problem.py).
+
+def _max_knot_jump(traj, m):
+    x = traj.x
+    h = np.diff(x)
+    left = np.array([traj(x[i + 1] - 1e-12 * h[i]) for i in range(h.size)]).reshape(-1, m)
+    return np.abs(left - np.asarray(traj(x[1:])).reshape(-1, m)).max()
+
+
+@pytest.mark.parametrize("offset", [0.0, 500.0, 1e4])
+def test_small_moves_far_from_zero_are_returned(offset):
+    sol = jk.JerkProblem(np.linspace(0.0, 1.0, 51), offset, offset + 1e-6).solve()
+    assert sol.trajectory(1.0) == pytest.approx(offset + 1e-6, abs=4 * np.spacing(offset + 1.0))
+    assert _max_knot_jump(sol.trajectory, 1) <= 4 * np.spacing(offset + 1.0)
+
+
+def test_a_hold_with_ik_noise_is_returned():
+    q0 = np.array([0.5, 1.0, -2.0])
+    sol = jk.JerkProblem(np.linspace(0.0, 1.0, 21), q0, q0 + [1e-13, 1e-13, 0.0]).solve()
+    assert _max_knot_jump(sol.trajectory, 3) <= 4 * np.spacing(2.0)
+
+
+def test_time_optimal_near_ten_thousand_radians():
+    W = np.array([[9999.99999871691, 10000.000000334821], [9999.999996941357, 10000.000001527154],
+                  [9999.999995906343, 10000.000000897562], [9999.999996591054, 10000.0000013689],
+                  [9999.999995548724, 10000.000001006874]])
+    sol = jk.time_optimal(W, limits=jk.Limits(max_velocity=1.0, max_acceleration=5.0,
+                                              max_jerk=50.0))
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), W, rtol=0,
+                               atol=8 * np.spacing(1e4))
+
+
+def test_min_duration_far_from_zero():
+    """The minimum-time solve behind InfeasibleError.min_duration at a 1e4 rad offset
+    gives what it gives at 0 (it had tripped the first version of the join check, and
+    the error came without min_duration)."""
+    got = []
+    for off in (0.0, 1e4):
+        p = jk.JerkProblem(np.linspace(0, 1, 41), off, off + 1e-6,
+                           limits=jk.Limits(max_velocity=1.2e-6, max_acceleration=4e-6))
+        with pytest.raises(jk.InfeasibleError) as info:
+            p.solve()
+        got.append(info.value.min_duration)
+    assert got[0] is not None and got[1] == pytest.approx(got[0], rel=1e-6)

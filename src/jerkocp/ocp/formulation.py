@@ -579,14 +579,20 @@ class Formulation:
     @staticmethod
     def _join_residuals(c, t, last, r_pos, r, f):
         """How far each piece's end misses the next piece's start (the last piece's,
-        the solver's final state), in position, velocity and acceleration: evaluated on
-        the real-unit cubics that are returned, and divided by ``r_pos`` (positions)
-        and the solve's units ``r / f``, ``r / f^2``. So they measure the spline the
-        user gets, not only the solver's variables: a result that wandered far off in
-        a flat direction (positions of 1e12 on an interval of 6e7 s, where the jerk
-        costs nothing) holds its relations in the solver's units, but its cubics,
-        evaluated in real time, cancel terms of 1e18 and miss the waypoints by
-        millions."""
+        the solver's final state), in position, velocity and acceleration, beyond what
+        float64 rounding of the spline's own numbers explains: evaluated on the
+        real-unit cubics that are returned, less 16 times the rounding bound of that
+        evaluation (the terms' magnitudes, and the rounding of the breakpoints times
+        the next derivative), divided by ``r_pos`` (positions) and the solve's units
+        ``r / f``, ``r / f^2``.
+
+        So they measure the spline the user gets, not only the solver's variables: a
+        result that wandered far off in a flat direction (positions of 1e12 on an
+        interval of 6e7 s, where the jerk costs nothing) holds its relations in the
+        solver's units, but its cubics miss the waypoints by millions. And they excuse
+        what no float64 spline can avoid: positions near 1e4 rad moved by 1e-6 round
+        to 2e-12, and breakpoints near 1.7e9 s (Unix times) to 4e-7 s."""
+        eps = np.finfo(float).eps
         h = np.diff(t)[:, None]
         c0, c1, c2, c3 = c
         qe = c3 + h * (c2 + h * (c1 + h * c0))
@@ -595,9 +601,19 @@ class Formulation:
         q1 = np.vstack([c3[1:], last[0][None]])
         v1 = np.vstack([c2[1:], last[1][None]])
         a1 = np.vstack([2.0 * c1[1:], last[2][None]])
-        return np.concatenate([(np.abs(qe - q1) / r_pos).ravel(),
-                               (np.abs(ve - v1) * f / r).ravel(),
-                               (np.abs(ae - a1) * f**2 / r).ravel()])
+        dt = eps * np.abs(t[1:])[:, None]  # the rounding of each piece's end time
+        ah, bh, ch = np.abs(h * c2), np.abs(h * h * c1), np.abs(h**3 * c0)
+        bound_q = eps * (np.abs(c3) + ah + bh + ch + np.abs(q1)) + dt * np.abs(ve)
+        bound_v = (eps * (np.abs(c2) + 2 * np.abs(h * c1) + 3 * np.abs(h * h * c0) + np.abs(v1))
+                   + dt * np.abs(ae))
+        bound_a = eps * (2 * np.abs(c1) + 6 * np.abs(h * c0) + np.abs(a1)) + dt * 6 * np.abs(c0)
+
+        def beyond(res, bound):
+            return np.maximum(0.0, res - 16.0 * bound)
+
+        return np.concatenate([(beyond(np.abs(qe - q1), bound_q) / r_pos).ravel(),
+                               (beyond(np.abs(ve - v1), bound_v) * f / r).ravel(),
+                               (beyond(np.abs(ae - a1), bound_a) * f**2 / r).ravel()])
 
     def check(self, built, numbers, x, traj, settings):
         chk = check(traj, self.kinds, self.m, self._dynamics, settings.check_density)

@@ -520,11 +520,9 @@ class WaypointProblem(Formulation):
         """The waypoints' own half-range: the solve's unit also covers the end
         velocities and accelerations over the time unit (``a T0^2``), which for a slow
         motion with a fixed end acceleration can be 1e11 times the path, and a miss
-        of the waypoints by millions would pass for rounding in it. Not below 1e-9 of
-        the positions' magnitude, which their rounding in real units reaches."""
-        r = scale_positions(self.waypoints)[1]
-        # not below what the rounding of the positions themselves is in that unit
-        return np.minimum(sc.r, np.maximum(r, 1e-9 * np.abs(self.waypoints).max(axis=0)))
+        of the waypoints by millions would pass for rounding in it (the joins excuse
+        float64 rounding themselves: :meth:`Formulation._join_residuals`)."""
+        return np.minimum(sc.r, scale_positions(self.waypoints)[1])
 
     def _base_scaling(self, T0):
         v = self._v
