@@ -324,3 +324,15 @@ def test_random_walks_with_repeats(seed):
     sol = jk.time_optimal(wp, limits=lim, subdivisions=int(rng.choice([2, 4])))
     np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)
     assert_limits(sol.trajectory, lim, m)
+
+
+def test_initial_times_are_checked_as_given_when_repeats_merge():
+    """Merging a repeat drops one of its times, which must not hide a time that goes
+    backwards ([0, 2, 1, 3] through [0, 1, 1, 2] would be increasing once merged)."""
+    lim = Limits(max_velocity=1.0, max_acceleration=2.0, max_jerk=10.0)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        jk.TimeOptimalProblem([0.0, 1.0, 1.0, 2.0], limits=lim, initial_times=[0, 2, 1, 3])
+    with pytest.raises(ValueError, match="5 entries for 4 waypoints"):
+        jk.TimeOptimalProblem([0.0, 1.0, 1.0, 2.0], limits=lim, initial_times=[0, 1, 2, 3, 4])
+    prob = jk.TimeOptimalProblem([0.0, 1.0, 1.0, 2.0], limits=lim, initial_times=[0, 1, 2, 3])
+    np.testing.assert_array_equal(prob.waypoints.ravel(), [0.0, 1.0, 2.0])

@@ -99,7 +99,7 @@ class Built:
     tr: Transcription
     user_rows: list = field(default_factory=list)
     user_fn: object = None
-    keep: object = None
+    keep: object = None  #: what must live as long as the solver (its numpy callbacks)
 
 
 #: below this half-range positions are taken as not moving (a unit's square and fifth
@@ -413,8 +413,7 @@ class Formulation:
             derivatives = self._numpy_derivatives(tr, spec, torque_kind)
             with solver_errors(spec):
                 solver = spec.build({"x": w, "p": p, "f": f, "g": g}, qp, **derivatives)
-            built = Built(solver, tr, user_rows)
-            built.keep = derivatives  # the callbacks live as long as the solver
+            built = Built(solver, tr, user_rows, keep=derivatives)
         if self._user_g:
             built.user_fn = ca.Function("jk_user_rows", [tr.w, tr.p], [ca.vertcat(
                 *[ca.vec(b.expr) for b in tr.blocks if b.kind == "user"])])

@@ -5,10 +5,9 @@ the duration cap (:mod:`~jerkocp.ocp.transcription`) is a sum of terms ``c d^p y
 coefficient, a power ``p <= 4`` of one interval's duration ``d`` and one decision
 variable ``y`` (or the constant 1). The rows, their Jacobian and the Hessian of
 ``lambda^T g`` are then a few vectorised numpy operations over the list of terms, with
-no symbolic build: what :mod:`~jerkocp.ocp.interior` needs to solve the waypoint
-problems in milliseconds. The objective of those problems, ``kt sum_k d_k + sum_jk
-wn_j u_jk^2 d_k`` (the duration and the weighted jerk integrals, eq. (12)), is
-:class:`WaypointObjective`.
+no symbolic build (:mod:`~jerkocp.ocp.derivatives` hands them to Ipopt). The objective
+of those problems, ``kt sum_k d_k + sum_jk wn_j u_jk^2 d_k`` (the duration and the
+weighted jerk integrals, eq. (12)), is :class:`WaypointObjective`.
 
 :meth:`PolyRows.from_transcription` returns ``None`` for a block it does not know (a
 user's rows, torque samples): such problems keep the CasADi route.
@@ -80,12 +79,10 @@ class PolyRows:
         self.hess_rows = np.concatenate([dvar[hy], dvar[two]])
         self.hess_cols = np.concatenate([y[hy], dvar[two]])
         # powers of the durations by table lookup (an integer power per term is slow):
-        # the durations in use, and each term's position among them (0: no duration)
-        self._dvars, pos = np.unique(np.where(dvar >= 0, dvar, -1), return_inverse=True)
-        if self._dvars.size and self._dvars[0] == -1:
-            self._dvars = self._dvars[1:]
-            pos = pos - 1
-        self._dpos = np.where(dvar >= 0, pos, self._dvars.size)
+        # the durations in use, and each term's position among them (past the end: no
+        # duration, whose table column is ones)
+        self._dvars = np.unique(dvar[dvar >= 0])
+        self._dpos = np.where(dvar >= 0, np.searchsorted(self._dvars, dvar), self._dvars.size)
         self._cache = (None, None)
 
     # -- construction from a transcription ---------------------------------------------

@@ -20,11 +20,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .._validation import as_array
+from .._validation import as_array, as_times
 from .formulation import Scaling
 from .solve import SolveSettings, solve_checked, split_settings
 from .solvers import SolverSpec
-from .time_problem import WaypointProblem
+from .time_problem import WaypointProblem, as_waypoints
 
 __all__ = ["TimeOptimalProblem", "time_optimal"]
 
@@ -45,9 +45,9 @@ class TimeOptimalProblem(WaypointProblem):
         self.slack = float(sl)
         if limits is None:
             raise TypeError("`limits` is required: the shortest motion needs limits.")
-        self._init_waypoints(waypoints, v_start, v_end, a_start, a_end, limits, robot,
-                             subdivisions, initial_times)
-        self._merge_repeats(v_start, v_end, a_start, a_end, limits, robot, subdivisions)
+        args = (v_start, v_end, a_start, a_end, limits, robot, subdivisions)
+        if not self._init_merged(waypoints, robot, initial_times, args):
+            self._init_waypoints(waypoints, *args, initial_times)
         if not any((k.order in (1, 2, 3) or k.needs_robot)
                    and np.any(np.isfinite(getattr(k, "limit", np.inf)))
                    for k in self.kinds):
@@ -57,33 +57,32 @@ class TimeOptimalProblem(WaypointProblem):
         self._cap = None
         self._start = None
 
-    def _merge_repeats(self, v_start, v_end, a_start, a_end, limits, robot, subdivisions):
+    def _init_merged(self, waypoints, robot, initial_times, args):
         """Consecutive equal waypoints are one: the shortest motion passes them at the
         same instant, a segment of no duration (which Ipopt can only approach, with a
         KKT matrix going singular: Error_In_Step_Computation on one in eight random walks
-        with repeats). The problem is solved through the distinct waypoints and
-        ``waypoint_times`` repeats their times. Kept as given when the merged path would
-        be refused (too few intervals for the end conditions)."""
-        given = self.waypoints
+        with repeats). The problem is set up through the distinct waypoints, and
+        ``waypoint_times`` repeats their times. ``False`` (nothing merged) when there
+        are no repeats, or when the merged path would be refused (too few intervals
+        for the end conditions): the caller sets up the waypoints as given."""
+        given, scalar = as_waypoints(waypoints, robot)
         keep = np.r_[True, np.any(given[1:] != given[:-1], axis=1)]
         if keep.all() or keep.sum() < 2:
-            return
-        state = dict(self.__dict__)
+            return False
         times = None
-        if self._h0 is not None:
-            t = self._t0 + np.r_[0.0, np.cumsum(self._h0)]
-            times = t[keep]
-        scalar = self._scalar
+        if initial_times is not None:  # validated as given, whatever the merge drops
+            times = as_times(initial_times, "initial_times")
+            if times.size != keep.size:
+                return False  # the set-up as given says so
+            times = times[keep]
         try:
-            self._init_waypoints(given[keep], v_start, v_end, a_start, a_end, limits,
-                                 robot, subdivisions, times)
+            self._init_waypoints(given[keep], *args, times)
         except ValueError:
-            self.__dict__.clear()
-            self.__dict__.update(state)
-            return
+            return False
         self._scalar = scalar
         self._given_waypoints = given
         self._wp_index = np.cumsum(keep) - 1
+        return True
 
     # ------------------------------------------------------------------ the first guess
     def _guess_durations(self):
@@ -130,11 +129,6 @@ class TimeOptimalProblem(WaypointProblem):
         if given is not None:  # the waypoints' names are the caller's indices
             ctx.points = [(f"waypoints[{k}]", q) for k, q in enumerate(given)]
         return ctx
-
-    def _objective(self, tr):
-        if self._phase == "time":
-            return tr.param("kt") * tr.duration()
-        return ca.dot(tr.param("wn"), tr.jerk_integrals())
 
     def _objective_terms(self):
         return ("time",) if self._phase == "time" else ("jerk",)

@@ -524,6 +524,17 @@ class WaypointProblem(Formulation):
         float64 rounding themselves: :meth:`Formulation._join_residuals`)."""
         return np.minimum(sc.r, scale_positions(self.waypoints)[1])
 
+    def _objective(self, tr):
+        """``kt T`` and ``sum_j wn_j J_j``, those of :meth:`_objective_terms` (the same
+        terms :mod:`~jerkocp.ocp.derivatives` differentiates with numpy)."""
+        terms = self._objective_terms()
+        parts = []
+        if "jerk" in terms:
+            parts.append(ca.dot(tr.param("wn"), tr.jerk_integrals()))
+        if "time" in terms:
+            parts.append(tr.param("kt") * tr.duration())
+        return sum(parts[1:], parts[0])
+
     def _base_scaling(self, T0):
         v = self._v
         extra = [v["v_start"] * T0, v["v_end"] * T0]
@@ -641,9 +652,6 @@ class TimeJerkProblem(WaypointProblem):
         h = self._balanced(h * lam, self.time_weight, self.jerk_weight)
         self._guess_cache = self._stretched(h)
         return self._guess_cache
-
-    def _objective(self, tr):
-        return ca.dot(tr.param("wn"), tr.jerk_integrals()) + tr.param("kt") * tr.duration()
 
     def _objective_terms(self):
         return ("time", "jerk")
