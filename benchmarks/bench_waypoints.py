@@ -36,6 +36,7 @@ WAYPOINTS = (11, 21, 51, 101)
 PLOT_CASE = 21  # waypoint count of the plotted case
 REPEAT = 3  # timed runs per planner and case (the median is reported)
 COPP_ROUNDS = 2  # TOPP3 linearisation rounds (the first around TOPP2-RA's profile)
+SMOOTH_SUBDIVISIONS = 12  # time_optimal's smoothing intervals per segment in its own row
 
 
 # --------------------------------------------------------------------------- cases
@@ -315,7 +316,8 @@ TIME_WEIGHT = 1e3
 def jerkocp_rows(case, repeat=REPEAT, keep_profile=False, peers=None):
     """jerkocp's planners on the case, measured like the peers: ``time_optimal`` (the
     shortest motion), ``time_optimal`` with the ``slack`` that gives COPP TOPP3's
-    duration (equal duration: compare the jerk), and ``TimeJerkProblem`` with a weight
+    duration (equal duration: compare the jerk), the same on ``SMOOTH_SUBDIVISIONS``
+    intervals per segment in the smoothing solve, and ``TimeJerkProblem`` with a weight
     on the duration (four intervals per segment, rest to rest with zero end
     accelerations like the others)."""
     limits = jk.Limits(max_velocity=case["vmax"], max_acceleration=AMAX, max_jerk=JMAX)
@@ -331,6 +333,13 @@ def jerkocp_rows(case, repeat=REPEAT, keep_profile=False, peers=None):
         rows[f"jerkocp time_optimal, slack {100 * slack:.1f} % (COPP TOPP3's duration)"] = \
             run_planner(lambda: _jk_plan(jk.time_optimal(wp, limits=limits, slack=slack)),
                         case, repeat, keep_profile)
+        # the smoothing on three times the intervals (not plotted: it would overlay the
+        # row above)
+        rows[f"jerkocp time_optimal, slack {100 * slack:.1f} %, smooth_subdivisions "
+             f"{SMOOTH_SUBDIVISIONS}"] = run_planner(
+            lambda: _jk_plan(jk.time_optimal(wp, limits=limits, slack=slack,
+                                             smooth_subdivisions=SMOOTH_SUBDIVISIONS)),
+            case, repeat)
     rows[f"jerkocp TimeJerkProblem, time_weight {TIME_WEIGHT:g}"] = run_planner(
         lambda: _jk_plan(jk.TimeJerkProblem(wp, time_weight=TIME_WEIGHT, limits=limits,
                                             a_start=0.0, a_end=0.0,

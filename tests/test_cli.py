@@ -270,6 +270,14 @@ def test_plan_through_waypoints_as_fast_as_the_limits_allow(tmp_path):
     _, slow = _plan_of(prob)
     assert sol.duration < slow.duration <= sol.duration * 1.05 * (1 + 1e-6)  # RTOL
     assert slow.jerk_cost.sum() < sol.jerk_cost.sum()
+    # the smoothing on finer intervals: the same cap, smoother still, 6 per segment
+    prob.write_text(prob.read_text() + "smooth_subdivisions: 6\n")
+    code, err = main_("plan", prob, "--out", tmp_path / "f.csv")
+    assert code == 0, err
+    traj, fine = _plan_of(prob)
+    assert traj.x.size == 3 * 6 + 1
+    assert fine.duration <= sol.duration * 1.05 * (1 + 1e-6)
+    assert fine.jerk_cost.sum() < slow.jerk_cost.sum()
 
 
 def test_plan_through_waypoints_with_a_time_weight(tmp_path):

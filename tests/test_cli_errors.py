@@ -293,6 +293,17 @@ CASES = [
          prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nsubdivisions: 0\n")),
     Case("slack-without-waypoints", plan(), r"field `slack` needs `waypoints`$",
          prob(FREE + "slack: 0.1\n")),
+    Case("smooth-subdivisions-not-a-multiple", plan(), r"field `smooth_subdivisions` must "
+                                                       r"be a multiple of `subdivisions` "
+                                                       r"\(4\), got 6$",
+         prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nslack: 0.1\n"
+              "smooth_subdivisions: 6\n")),
+    Case("smooth-subdivisions-with-time-weight", plan(), r"field `smooth_subdivisions` is "
+                                                         r"for the smoothing within `slack`",
+         prob("waypoints: [0, 1]\ntime_weight: 1\nsmooth_subdivisions: 8\n")),
+    Case("smooth-subdivisions-without-waypoints", plan(),
+         r"field `smooth_subdivisions` needs `waypoints`$",
+         prob(FREE + "smooth_subdivisions: 8\n")),
     Case("waypoints-qp-solver", plan(), r"field `solver`: a path through waypoints is timed "
                                         r"by ipopt, got 'highs'$",
          prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nsolver: highs\n")),

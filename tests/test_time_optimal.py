@@ -82,6 +82,42 @@ def test_slack_trades_duration_for_smoothness():
     np.testing.assert_allclose(smooth.trajectory(smooth.waypoint_times), WP, atol=1e-8)
 
 
+def test_smoothing_on_finer_intervals():
+    """``smooth_subdivisions``: the smoothing solve starts from the fastest motion with
+    its intervals split (the same spline), keeps the cap, and with three times the free
+    nodes is smoother than on the fastest motion's grid; the waypoints (a repeat among
+    them, passed once) at their times from a given start time, the 1-D shape kept."""
+    from jerkocp.ocp.time_optimal import TimeOptimalProblem
+
+    fastest = jk.time_optimal(WP, limits=LIM)
+    coarse = jk.time_optimal(WP, limits=LIM, slack=0.05)
+    fine = jk.time_optimal(WP, limits=LIM, slack=0.05, smooth_subdivisions=12)
+    assert fine.trajectory.x.size == 3 * 12 + 1 and coarse.trajectory.x.size == 3 * 4 + 1
+    assert fastest.duration < fine.duration <= fastest.duration * 1.05 * (1 + 1e-6)
+    assert fine.jerk_cost.sum() < 0.97 * coarse.jerk_cost.sum()
+    np.testing.assert_allclose(fine.trajectory(fine.waypoint_times), WP, atol=1e-8)
+    assert_limits(fine.trajectory, LIM, 2)
+    assert_c2(fine.trajectory, rtol=1e-7)
+    # the start is the fastest motion itself, on the finer grid
+    prob = TimeOptimalProblem(WP, limits=LIM, slack=0.05, smooth_subdivisions=8)
+    start = prob._smoothing_problem(fastest)._start
+    ts = np.linspace(0.0, fastest.duration, 1001)
+    for nu in range(3):
+        np.testing.assert_allclose(start(ts, nu), fastest.trajectory(ts, nu), atol=1e-9)
+    np.testing.assert_allclose(start.jerk_cost, fastest.jerk_cost, rtol=1e-9)
+    # one joint, a repeat, a start time of 2 s
+    wp = [0.0, 0.8, 0.8, -0.3]
+    lim = Limits(max_velocity=1.0, max_acceleration=3.0, max_jerk=20.0)
+    p = TimeOptimalProblem(wp, limits=lim, slack=0.1, smooth_subdivisions=8,
+                           initial_times=[2.0, 3.0, 4.0, 5.0])
+    sol = p.solve()
+    assert sol.trajectory(2.5).shape == () and sol.trajectory.x[0] == 2.0
+    wt = sol.waypoint_times
+    assert wt.shape == (4,) and wt[0] == 2.0 and wt[1] == wt[2]
+    np.testing.assert_allclose(sol.trajectory(wt), wp, atol=1e-8)
+    assert sol.trajectory.x.size == 2 * 8 + 1
+
+
 def test_ur5_torque_limits_hold_between_samples():
     ur5 = jk.robots.load("ur5")
     wp = np.array([[0.0, -1.2, 1.0, -0.5, 0.3, 0.0], [0.8, -0.8, 0.6, -1.0, -0.2, 0.5],
@@ -111,6 +147,12 @@ def test_ur5_torque_limits_hold_between_samples():
     (dict(limits=None), TypeError, "`limits` is required"),
     (dict(limits=Limits(min_position=-5.0)), ValueError, "must bound velocity"),
     (dict(subdivisions=0), ValueError, "`subdivisions` must be an integer >= 1"),
+    (dict(slack=0.1, smooth_subdivisions=6), ValueError,
+     "`smooth_subdivisions` must be a multiple of `subdivisions` \\(4\\), got 6"),
+    (dict(slack=0.1, smooth_subdivisions=0), ValueError,
+     "`smooth_subdivisions` must be an integer >= 1"),
+    (dict(slack=0.1, smooth_subdivisions=4 * 10**9), ValueError,
+     "`smooth_subdivisions=4000000000` make .* the memory budget is"),
     (dict(limits=Limits(max_torque=5.0)), ValueError, "needs a `robot`"),
     # rest to rest with zero end accelerations on two intervals: infeasible for any
     # durations (a = u1 d1 + u2 d2 = 0 and v = u1 d1 (d1 + d2) / 2 = 0 leave no jerk)

@@ -23,6 +23,7 @@ of the grid and of ``q_start``/``q_end``/``via``, and ``limits``::
     limits: {max_velocity: 1.0, max_acceleration: 5.0, max_jerk: 50.0}
     slack: 0.01                    # optional: 1 % slower than the fastest, smoothest within
     subdivisions: 4                # optional: intervals between two waypoints
+    smooth_subdivisions: 12        # optional: intervals of the smoothing within `slack`
     time_weight: 2.0               # optional: min k_T T + J instead of the fastest motion
 
 Without ``time_weight`` it is timed by :func:`jerkocp.time_optimal` (the shortest motion
@@ -67,7 +68,7 @@ __all__ = ["ProblemError", "ProblemFile", "read_problem", "load_problem", "solve
 PROBLEM_FIELDS = ("times", "duration", "step", "q_start", "q_end", "v_start", "v_end",
                   "a_start", "a_end", "via", "limits", "robot", "joints", "weights",
                   "time_weight", "solver", "solver_options", "waypoints", "slack",
-                  "subdivisions")
+                  "subdivisions", "smooth_subdivisions")
 #: the fields a path through waypoints does not take (its grid is the solver's)
 _GRID_ONLY = ("times", "duration", "step", "q_start", "q_end", "via", "weights")
 _LIMIT_FIELDS = ("max_velocity", "max_acceleration", "max_jerk", "max_torque",
@@ -522,12 +523,23 @@ def _waypoints(doc):
         if not _is_number(doc["slack"]) or not _float(doc["slack"], "slack") >= 0:
             raise ProblemError("field `slack` must be a number >= 0")
         kw["slack"] = _float(doc["slack"], "slack")
-    if doc.get("subdivisions") is not None:
-        sub = doc["subdivisions"]
-        if isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= 64:
-            raise ProblemError(f"field `subdivisions` must be a whole number from 1 to 64, "
-                               f"got {_short(sub)}")
-        kw["subdivisions"] = sub
+    for name in ("subdivisions", "smooth_subdivisions"):
+        if doc.get(name) is not None:
+            sub = doc[name]
+            if isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= 64:
+                raise ProblemError(f"field `{name}` must be a whole number from 1 to 64, "
+                                   f"got {_short(sub)}")
+            kw[name] = sub
+    if "smooth_subdivisions" in kw:
+        if doc.get("time_weight") is not None:
+            raise ProblemError("field `smooth_subdivisions` is for the smoothing within "
+                               "`slack`, not for `time_weight`")
+        from .ocp.time_optimal import TimeOptimalProblem
+
+        k = kw.get("subdivisions", TimeOptimalProblem.default_subdivisions)
+        if kw["smooth_subdivisions"] % k:
+            raise ProblemError(f"field `smooth_subdivisions` must be a multiple of "
+                               f"`subdivisions` ({k}), got {kw['smooth_subdivisions']}")
     return kw
 
 
@@ -557,7 +569,7 @@ def read_problem(path) -> ProblemFile:
             raise ProblemError("missing field `limits`: a path through waypoints is timed "
                                "as fast as the limits allow (or give `time_weight`)")
     else:
-        for name in ("slack", "subdivisions"):
+        for name in ("slack", "subdivisions", "smooth_subdivisions"):
             if name in doc:
                 raise ProblemError(f"field `{name}` needs `waypoints`")
         grid = _grid(doc)
@@ -641,6 +653,7 @@ def waypoint_nodes(kwargs):
 
     cls = TimeJerkProblem if kwargs.get("time_weight") is not None else TimeOptimalProblem
     k = kwargs.get("subdivisions", cls.default_subdivisions)
+    k = max(k, kwargs.get("smooth_subdivisions") or k)  # the larger of the two solves
     return (len(kwargs["waypoints"]) - 1) * k + 1
 
 

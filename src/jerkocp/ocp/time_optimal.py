@@ -12,15 +12,21 @@ waypoints: 33 against 182-320, for a duration 1.4 % longer than with every inter
 free). The objective is
 the duration; with ``slack`` > 0 a second solve keeps the duration within ``(1 + slack)``
 of the minimum and minimises the jerk integral there (lexicographic: "1 % slower, much
-smoother").
+smoother"), on ``smooth_subdivisions`` intervals per segment if given: more free nodes
+lower the jerk integral further, and the fastest motion, its intervals split evenly, is
+an exact start that meets every limit.
 """
 
 from __future__ import annotations
 
+import copy
+
 import casadi as ca
 import numpy as np
 
-from .._validation import as_array, as_times
+from .. import _budget
+from .._spline import ClampedCubicSpline
+from .._validation import as_array, as_count, as_times
 from .formulation import Scaling
 from .solve import SolveSettings, solve_checked, split_settings
 from .solvers import SolverSpec
@@ -37,7 +43,8 @@ class TimeOptimalProblem(WaypointProblem):
     default_subdivisions = 4
 
     def __init__(self, waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0,
-                 a_start=0.0, a_end=0.0, slack=0.0, subdivisions=None, initial_times=None):
+                 a_start=0.0, a_end=0.0, slack=0.0, subdivisions=None, initial_times=None,
+                 smooth_subdivisions=None):
         self._settings = SolveSettings()
         sl = as_array(slack, "slack")
         if sl.ndim or not np.isfinite(sl) or sl < 0:
@@ -48,6 +55,8 @@ class TimeOptimalProblem(WaypointProblem):
         args = (v_start, v_end, a_start, a_end, limits, robot, subdivisions)
         if not self._init_merged(waypoints, robot, initial_times, args):
             self._init_waypoints(waypoints, *args, initial_times)
+        self._ends = (v_start, v_end, a_start, a_end, limits, robot)
+        self.smooth_subdivisions = self._smooth_count(smooth_subdivisions)
         if not any((k.order in (1, 2, 3) or k.needs_robot)
                    and np.any(np.isfinite(getattr(k, "limit", np.inf)))
                    for k in self.kinds):
@@ -83,6 +92,48 @@ class TimeOptimalProblem(WaypointProblem):
         self._given_waypoints = given
         self._wp_index = np.cumsum(keep) - 1
         return True
+
+    def _smooth_count(self, smooth_subdivisions):
+        """The validated intervals per segment of the smoothing solve: a multiple of
+        ``subdivisions``, so that the fastest motion, each interval split evenly, is a
+        spline of its grid (an exact start that meets every limit)."""
+        k = self.subdivisions
+        if smooth_subdivisions is None:
+            return k
+        ks = as_count(smooth_subdivisions, "smooth_subdivisions", 1)
+        if ks % k:
+            raise ValueError(f"`smooth_subdivisions` must be a multiple of `subdivisions` "
+                             f"({k}), got {ks}: the fastest motion, each interval split "
+                             "evenly, is where the smoothing solve starts.")
+        n = (self.waypoints.shape[0] - 1) * ks + 1
+        _budget.check(n, self.m, "nlp node",
+                      f"{self.waypoints.shape[0]} waypoints with `smooth_subdivisions="
+                      f"{ks}` make {_budget.format_count(n)} nodes of {self.m} joint(s) "
+                      "for the NLP")
+        return ks
+
+    def _smoothing_problem(self, fastest):
+        """The problem of the smoothing solve: this one, or with ``smooth_subdivisions``
+        intervals per segment through the same (distinct) waypoints, timed from the
+        fastest motion's waypoint times; its start is the fastest motion on its grid."""
+        ks, k = self.smooth_subdivisions, self.subdivisions
+        traj = fastest.trajectory
+        if ks == k:
+            prob, start = self, traj
+        else:
+            prob = copy.copy(self)
+            scalar = self._scalar  # the caller's shape, not the 2-D waypoints' below
+            prob._init_waypoints(self.waypoints, *self._ends, ks, traj.x[::k])
+            prob._scalar = scalar
+            t = traj.x
+            split = ks // k
+            grid = np.r_[(t[:-1, None] + np.diff(t)[:, None] * (np.arange(split) / split))
+                         .ravel(), t[-1]]
+            # the same cubic pieces, each cut in ``split``: a C2 spline of the finer grid
+            start = ClampedCubicSpline.from_nodes(grid, traj(grid), traj(grid, 2))
+        prob._phase, prob._start = "jerk", start
+        prob._cap = fastest.duration * (1.0 + self.slack)
+        return prob
 
     # ------------------------------------------------------------------ the first guess
     def _guess_durations(self):
@@ -168,17 +219,17 @@ class TimeOptimalProblem(WaypointProblem):
         fastest = solve_checked(self, spec, settings)
         if self.slack == 0.0:
             return fastest
-        self._phase, self._start = "jerk", fastest.trajectory
-        self._cap = fastest.duration * (1.0 + self.slack)
+        prob = self._smoothing_problem(fastest)
         try:
-            smooth = solve_checked(self, spec, settings.replace(warm_start=True))
+            smooth = solve_checked(prob, spec, settings.replace(warm_start=True))
         finally:
-            self._phase, self._start = "time", None
+            self._phase, self._start, self._cap = "time", None, None
         return smooth
 
 
 def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_start=0.0,
-                 a_end=0.0, slack=0.0, subdivisions=None, **options):
+                 a_end=0.0, slack=0.0, subdivisions=None, smooth_subdivisions=None,
+                 **options):
     """The shortest motion through every waypoint that meets the limits in continuous time.
 
     Parameters
@@ -203,6 +254,14 @@ def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_sta
     subdivisions : int, optional
         Spline intervals between consecutive waypoints (default 4), whose node positions
         are free and which share one free duration per segment.
+    smooth_subdivisions : int, optional
+        Spline intervals between consecutive waypoints in the smoothing solve
+        (``slack`` > 0), a multiple of ``subdivisions`` (default: ``subdivisions``). The
+        fastest motion, each interval split evenly, is its start. More intervals give a
+        smoother motion for the same duration at more solve time (through 11-101 UR5
+        waypoints, 12 instead of 4: a jerk integral 4-9 % lower in about twice the
+        time; docs/benchmarks.md). The returned spline has this many intervals per
+        segment.
     **options
         Solve settings (``torque_samples``, ``check_density``, ``max_refinements``,
         ``torque_margin``, ``hull_splits``), then Ipopt options.
@@ -222,6 +281,7 @@ def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_sta
     """
     prob = TimeOptimalProblem(waypoints, limits=limits, robot=robot, v_start=v_start,
                               v_end=v_end, a_start=a_start, a_end=a_end, slack=slack,
-                              subdivisions=subdivisions)
+                              subdivisions=subdivisions,
+                              smooth_subdivisions=smooth_subdivisions)
     return prob.solve(**options)
 
