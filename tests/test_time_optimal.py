@@ -98,13 +98,23 @@ def test_smoothing_on_finer_intervals():
     np.testing.assert_allclose(fine.trajectory(fine.waypoint_times), WP, atol=1e-8)
     assert_limits(fine.trajectory, LIM, 2)
     assert_c2(fine.trajectory, rtol=1e-7)
-    # the start is the fastest motion itself, on the finer grid
+    # the start is the fastest motion on the finer grid, slowed down to the cap (at
+    # rest at both ends); with a moving start, the fastest motion itself
     prob = TimeOptimalProblem(WP, limits=LIM, slack=0.05, smooth_subdivisions=8)
     start = prob._smoothing_problem(fastest)._start
     ts = np.linspace(0.0, fastest.duration, 1001)
     for nu in range(3):
-        np.testing.assert_allclose(start(ts, nu), fastest.trajectory(ts, nu), atol=1e-9)
-    np.testing.assert_allclose(start.jerk_cost, fastest.jerk_cost, rtol=1e-9)
+        np.testing.assert_allclose(start(1.05 * ts, nu) * 1.05**nu,
+                                   fastest.trajectory(ts, nu), atol=1e-9)
+    np.testing.assert_allclose(start.jerk_cost * 1.05**5, fastest.jerk_cost, rtol=1e-9)
+    assert start.x.size == 3 * 8 + 1
+    moving = jk.time_optimal(WP, limits=LIM, v_start=[0.3, 0.0])
+    prob = TimeOptimalProblem(WP, limits=LIM, v_start=[0.3, 0.0], slack=0.05,
+                              smooth_subdivisions=8)
+    start = prob._smoothing_problem(moving)._start
+    ts = np.linspace(0.0, moving.duration, 1001)
+    for nu in range(3):
+        np.testing.assert_allclose(start(ts, nu), moving.trajectory(ts, nu), atol=1e-9)
     # one joint, a repeat, a start time of 2 s
     wp = [0.0, 0.8, 0.8, -0.3]
     lim = Limits(max_velocity=1.0, max_acceleration=3.0, max_jerk=20.0)
@@ -116,6 +126,37 @@ def test_smoothing_on_finer_intervals():
     assert wt.shape == (4,) and wt[0] == 2.0 and wt[1] == wt[2]
     np.testing.assert_allclose(sol.trajectory(wt), wp, atol=1e-8)
     assert sol.trajectory.x.size == 2 * 8 + 1
+
+
+@pytest.mark.parametrize("smooth", [None, 12])
+def test_a_large_slack_is_used_whole(smooth):
+    """Far beyond the limits' reach (slack 1 and 100: no limit active) the smoothest
+    motion within the cap is one motion at every scale: it uses the whole cap and its
+    jerk integral falls as T^-5 (the helper found slack 100 stopping at 0.67 of the
+    cap with 14 times the jerk integral: the objective's unit was the fastest motion's,
+    (1 + slack)^5 too large). Both solves' work is reported."""
+    fastest = jk.time_optimal(WP, limits=LIM)
+    J = []
+    for slack in (1.0, 100.0):
+        sol = jk.time_optimal(WP, limits=LIM, slack=slack, smooth_subdivisions=smooth)
+        assert sol.duration == pytest.approx(fastest.duration * (1 + slack), rel=1e-6)
+        J.append(sol.jerk_cost.sum() * (1 + slack) ** 5)
+        assert sol.iterations == fastest.iterations + sol.stats["iter_count"]
+    assert J[1] == pytest.approx(J[0], rel=1e-5)
+
+
+def test_a_start_at_unix_time():
+    """Breakpoints near 1.7e9 s round to 2.4e-7 s: the end acceleration of the last
+    piece, evaluated over a difference of two rounded breakpoints, misses zero by the
+    jerk times that, which the check excuses as it excuses the joins (the helper's
+    reproducer was a SolverError); the motion is the one that starts at 0."""
+    at0 = jk.TimeOptimalProblem(WP, limits=LIM).solve()
+    t0 = 1.7e9
+    sol = jk.TimeOptimalProblem(WP, limits=LIM, initial_times=t0 + np.arange(4.0)).solve()
+    assert sol.trajectory.x[0] == t0
+    assert sol.duration == pytest.approx(at0.duration, abs=1e-6)
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), WP, atol=1e-8)
+    np.testing.assert_allclose(sol.waypoint_times - t0, at0.waypoint_times, atol=1e-6)
 
 
 def test_ur5_torque_limits_hold_between_samples():

@@ -20,6 +20,7 @@ an exact start that meets every limit.
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import casadi as ca
 import numpy as np
@@ -115,25 +116,50 @@ class TimeOptimalProblem(WaypointProblem):
     def _smoothing_problem(self, fastest):
         """The problem of the smoothing solve: this one, or with ``smooth_subdivisions``
         intervals per segment through the same (distinct) waypoints, timed from the
-        fastest motion's waypoint times; its start is the fastest motion on its grid."""
+        fastest motion's waypoint times; its start is the fastest motion on its grid,
+        slowed down uniformly to the cap when the ends are at rest."""
         ks, k = self.smooth_subdivisions, self.subdivisions
         traj = fastest.trajectory
         if ks == k:
-            prob, start = self, traj
+            prob = self
         else:
             prob = copy.copy(self)
             scalar = self._scalar  # the caller's shape, not the 2-D waypoints' below
             prob._init_waypoints(self.waypoints, *self._ends, ks, traj.x[::k])
             prob._scalar = scalar
-            t = traj.x
-            split = ks // k
-            grid = np.r_[(t[:-1, None] + np.diff(t)[:, None] * (np.arange(split) / split))
-                         .ravel(), t[-1]]
-            # the same cubic pieces, each cut in ``split``: a C2 spline of the finer grid
+        t = traj.x
+        split = ks // k
+        # the same cubic pieces, each cut in ``split``: a C2 spline of the finer grid
+        grid = np.r_[(t[:-1, None] + np.diff(t)[:, None] * (np.arange(split) / split))
+                     .ravel(), t[-1]]
+        lam = 1.0 + self.slack
+        v = self._v
+        if not (np.any(v["v_start"]) or np.any(v["v_end"])
+                or any(v[e] is not None and np.any(v[e]) for e in ("a_start", "a_end"))):
+            # at rest: slowed down by lam the motion meets every limit with room and the
+            # cap exactly, where the jerk integral is 1/lam^5 of the fastest's (a start
+            # at the fastest's duration has the whole slack still to travel, and its
+            # jerk integral, as the objective's unit, (1 + slack)^5 times too large)
+            start = ClampedCubicSpline.from_nodes(t[0] + lam * (grid - t[0]), traj(grid),
+                                                  traj(grid, 2) / lam**2)
+        else:  # a moving end would not stay put: the fastest motion itself
             start = ClampedCubicSpline.from_nodes(grid, traj(grid), traj(grid, 2))
         prob._phase, prob._start = "jerk", start
-        prob._cap = fastest.duration * (1.0 + self.slack)
+        prob._cap = fastest.duration * lam
         return prob
+
+    def _jerk_unit(self, T0):
+        """The smoothing solve's objective unit: the jerk integral of the jerk-optimal
+        spline through the waypoints on the start's durations stretched to the cap (the
+        limits aside: the optimum's order of magnitude), else the start's."""
+        unit = float(np.sum(self._base_scaling(T0)[1] ** 2)) / T0**5
+        h = np.diff(self._start.x[::self.subdivisions]) * (self._cap / self._start.duration)
+        s = self._through(h)
+        for J in (np.nan if s is None else float(np.sum(s.jerk_cost)),
+                  float(np.sum(np.atleast_1d(self._start.jerk_cost)))):
+            if np.isfinite(J) and J > 1e-12 * unit:
+                return J
+        return unit
 
     # ------------------------------------------------------------------ the first guess
     def _guess_durations(self):
@@ -193,16 +219,15 @@ class TimeOptimalProblem(WaypointProblem):
         return np.array([-np.inf]), np.array([self._cap / sc.T0])
 
     def _scaling(self, settings):
-        total = (self._start.duration if self._start is not None
+        # the time unit of the smoothing solve is the cap's: its optimum lies there
+        total = (self._cap if self._phase == "jerk"
                  else float(np.sum(self._guess_durations())))
         T0 = self._time_unit(total)
         c, r = self._base_scaling(T0)
         nseg = self.waypoints.shape[0] - 1
         if self._phase == "time":  # the duration in units of the first guess's
             return Scaling(c, r, T0, np.zeros(self.m), 1.0 / nseg, 0.0, T0 * nseg)
-        J = float(np.sum(np.atleast_1d(self._start.jerk_cost)))
-        unit = float(np.sum(r**2)) / T0**5
-        F0 = J if np.isfinite(J) and J > 1e-12 * unit else unit
+        F0 = self._jerk_unit(T0)
         return Scaling(c, r, T0, r**2 / (T0**5 * F0), 0.0, 1.0 / F0, F0)
 
     # ------------------------------------------------------------------ solving
@@ -224,7 +249,12 @@ class TimeOptimalProblem(WaypointProblem):
             smooth = solve_checked(prob, spec, settings.replace(warm_start=True))
         finally:
             self._phase, self._start, self._cap = "time", None, None
-        return smooth
+        # the work of both solves (the statistics stay the last solve's)
+        its = [x.iterations for x in (fastest, smooth)]
+        return dataclasses.replace(
+            smooth, solve_time=fastest.solve_time + smooth.solve_time,
+            build_time=fastest.build_time + smooth.build_time,
+            iterations=None if None in its else sum(its))
 
 
 def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_start=0.0,
@@ -270,7 +300,9 @@ def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_sta
     -------
     Solution
         ``waypoint_times`` says when each waypoint is passed; ``objective`` is the
-        duration of the fastest motion (the jerk integral with ``slack``).
+        duration of the fastest motion (the jerk integral with ``slack``). With
+        ``slack``, ``solve_time``, ``build_time`` and ``iterations`` add up both solves;
+        ``stats`` and ``status`` are the smoothing solve's.
 
     Examples
     --------

@@ -583,10 +583,25 @@ class WaypointProblem(Formulation):
         return Precheck(points=points, ends=ends)
 
     def _equality_residuals(self, traj, sc):
+        """The end accelerations' misses in the solve's units, beyond float64 rounding:
+        at the end the last piece is evaluated over its duration, a difference of two
+        rounded breakpoints (near 1.7e9 s, Unix times, 2.4e-7 s off the solver's), so
+        the jerk times that rounding is excused as :meth:`_join_residuals` excuses it."""
+        eps = np.finfo(float).eps
+        c = traj.c if traj.c.ndim == 3 else traj.c[..., None]
+        h = traj.x[-1] - traj.x[-2]
         dev = []
         for key, t in (("a_start", traj.x[0]), ("a_end", traj.x[-1])):
-            if self._v[key] is not None:
-                dev.append(np.abs(sc.scale(np.atleast_1d(traj(t, 2)) - self._v[key], 2)))
+            want = self._v[key]
+            if want is None:
+                continue
+            miss = np.abs(np.atleast_1d(traj(t, 2)) - want)
+            if key == "a_end":
+                c0, c1 = c[0, -1], c[1, -1]
+                bound = (eps * (2 * np.abs(c1) + 6 * np.abs(h * c0) + np.abs(want))
+                         + eps * abs(t) * 6 * np.abs(c0))
+                miss = np.maximum(0.0, miss - 16.0 * bound)
+            dev.append(np.abs(sc.scale(miss, 2)))
         return np.concatenate(dev) if dev else np.zeros(0)
 
 
