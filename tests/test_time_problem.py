@@ -362,3 +362,28 @@ def test_a_spline_that_misses_its_waypoints_is_never_returned(W, a0, tw):
     x = traj.x
     left = np.array([traj(x[i + 1] - 1e-12 * (x[i + 1] - x[i])) for i in range(x.size - 1)])
     assert np.abs(left - traj(x[1:])).max() <= 1e-6 * move
+
+
+def test_a_stop_on_free_durations_says_what_may_help(monkeypatch):
+    """Ipopt's iteration limit (or a failed restoration) on free durations, a
+    nonconvex problem solved from a guess, says what may help; under an iteration
+    limit of the caller's, and on a fixed grid, Ipopt's own message stays."""
+    import jerkocp.ocp.solve as solve
+    from jerkocp import SolverError
+
+    def stop(spec, stats):
+        raise SolverError("Ipopt did not converge", status="Maximum_Iterations_Exceeded")
+
+    monkeypatch.setattr(solve, "raise_for_status", stop)
+    wp = [[0.0, 0.0], [0.6, -0.4], [1.1, 0.3]]
+    with pytest.raises(SolverError, match=r"free durations \(a nonconvex problem, solved "
+                       r"from a guess\): give `initial_times`, raise `subdivisions`, or "
+                       r"free `a_start` / `a_end` \(solver status: "
+                       r"Maximum_Iterations_Exceeded\)$") as got:
+        TimeJerkProblem(wp, time_weight=1.0).solve()
+    assert got.value.status == "Maximum_Iterations_Exceeded"
+    with pytest.raises(SolverError, match=r"^Ipopt did not converge \(solver status"):
+        TimeJerkProblem(wp, time_weight=1.0).solve(max_iter=5)
+    with pytest.raises(SolverError, match=r"^Ipopt did not converge \(solver status"):
+        jk.JerkProblem(np.linspace(0, 1, 11), 0.0, 1.0,
+                       limits=jk.Limits(max_velocity=2.0)).solve()

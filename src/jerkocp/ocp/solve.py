@@ -222,6 +222,23 @@ def violation_error(check, bad, rounds, status, stats):
         status=status, stats=stats)
 
 
+#: Ipopt's stops that on free durations (a nonconvex problem) the start can cause
+NONCONVEX_STOPS = {"Maximum_Iterations_Exceeded", "Restoration_Failed",
+                   "Error_In_Step_Computation", "Search_Direction_Becomes_Too_Small",
+                   "Diverging_Iterates"}
+
+
+def with_hint(problem, spec, exc):
+    """``exc``, or for a stop of :data:`NONCONVEX_STOPS` on free durations under the
+    library's own iteration limit, the same ``SolverError`` saying what may help."""
+    if (problem.timing != FREE or exc.status not in NONCONVEX_STOPS
+            or "max_iter" in spec.given):
+        return exc
+    return SolverError("Ipopt did not converge on these free durations (a nonconvex "
+                       f"problem, solved from a guess): give `initial_times`, "
+                       f"{problem._more_freedom()}", status=exc.status, stats=exc.stats)
+
+
 def solve_checked(problem, spec, settings, *, method="nlp"):
     """Solve ``problem`` (a :class:`~jerkocp.ocp.formulation.Formulation`), check the
     result's true peaks, and while only torque is exceeded (at most
@@ -253,7 +270,7 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
             status = raise_for_status(spec, stats)
         except (InfeasibleError, SolverError) as exc:
             if isinstance(exc, SolverError) and not spec.capped_restoration:
-                raise
+                raise with_hint(problem, spec, exc) from None
             certain = problem.feasible_start(settings)
             if not (certain or problem.timing == FREE):
                 raise
