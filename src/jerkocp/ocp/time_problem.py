@@ -624,7 +624,11 @@ class TimeJerkProblem(WaypointProblem):
     robot : pinocchio.Model, casadi.Function or callable, optional
         Inverse dynamics for torque limits.
     a_start, a_end : float or array_like, optional
-        Fixed end accelerations (``None``, the default: free).
+        Fixed end accelerations (``None``, the default: free). With ``subdivisions=1``
+        only the durations can meet them, a hard nonconvex problem: on 30 random walks
+        (1-6 joints, 3-15 waypoints) with both at zero, 14 were over-determined
+        (refused), 12 of the other 16 ended in ``SolverError``; with
+        ``subdivisions=2`` all 30 were solved.
     subdivisions : int, optional
         Spline intervals between consecutive waypoints (default 1: every node is a
         waypoint); their inner node positions are free.
