@@ -145,6 +145,26 @@ def test_a_large_slack_is_used_whole(smooth):
     assert J[1] == pytest.approx(J[0], rel=1e-5)
 
 
+def test_a_large_slack_with_torque_limits():
+    """With a robot the slowed-down start is taken when its torques meet the limits
+    (gravity does not slow down): the UR5 through three waypoints with slack 100 uses
+    the whole cap (started from the fastest motion instead it stops 1e-5 short, after
+    267 iterations) and meets its torque limits by pinocchio.rnea between the nodes."""
+    ur5 = jk.robots.load("ur5")
+    wp = np.array([[0.0, -1.2, 1.0, -0.5, 0.3, 0.0], [0.8, -0.8, 0.6, -1.0, -0.2, 0.5],
+                   [1.5, -0.4, 0.2, -1.5, -0.8, 1.0]])
+    lim = Limits.from_model(ur5, max_acceleration=6.0, max_jerk=60.0,
+                            max_torque=[150.0, 60.0, 40.0, 28.0, 28.0, 28.0])
+    fastest = jk.time_optimal(wp, limits=lim, robot=ur5)
+    sol = jk.time_optimal(wp, limits=lim, robot=ur5, slack=100.0)
+    assert sol.duration == pytest.approx(101.0 * fastest.duration, rel=1e-7)
+    traj = sol.trajectory
+    data = ur5.createData()
+    ts = np.linspace(0.0, sol.duration, 3001)
+    tau = np.array([pin.rnea(ur5, data, traj(t), traj(t, 1), traj(t, 2)) for t in ts])
+    assert np.all(np.abs(tau) <= lim.max_torque * (1 + 1e-6))
+
+
 def test_a_start_at_unix_time():
     """Breakpoints near 1.7e9 s round to 2.4e-7 s: the end acceleration of the last
     piece, evaluated over a difference of two rounded breakpoints, misses zero by the

@@ -28,6 +28,7 @@ import numpy as np
 from .. import _budget
 from .._spline import ClampedCubicSpline
 from .._validation import as_array, as_count, as_times
+from .check import check
 from .formulation import Scaling
 from .solve import SolveSettings, solve_checked, split_settings
 from .solvers import SolverSpec
@@ -117,7 +118,8 @@ class TimeOptimalProblem(WaypointProblem):
         """The problem of the smoothing solve: this one, or with ``smooth_subdivisions``
         intervals per segment through the same (distinct) waypoints, timed from the
         fastest motion's waypoint times; its start is the fastest motion on its grid,
-        slowed down uniformly to the cap when the ends are at rest."""
+        slowed down uniformly to the cap when the ends are at rest (and, with a robot,
+        that meets the torque limits)."""
         ks, k = self.smooth_subdivisions, self.subdivisions
         traj = fastest.trajectory
         if ks == k:
@@ -134,15 +136,21 @@ class TimeOptimalProblem(WaypointProblem):
                      .ravel(), t[-1]]
         lam = 1.0 + self.slack
         v = self._v
-        if not (np.any(v["v_start"]) or np.any(v["v_end"])
-                or any(v[e] is not None and np.any(v[e]) for e in ("a_start", "a_end"))):
-            # at rest: slowed down by lam the motion meets every limit with room and the
-            # cap exactly, where the jerk integral is 1/lam^5 of the fastest's (a start
-            # at the fastest's duration has the whole slack still to travel, and its
-            # jerk integral, as the objective's unit, (1 + slack)^5 times too large)
+        at_rest = not (np.any(v["v_start"]) or np.any(v["v_end"]) or any(
+            v[e] is not None and np.any(v[e]) for e in ("a_start", "a_end")))
+        start = None
+        if at_rest:
+            # at rest: slowed down by lam the motion meets every kinematic limit with
+            # room and the cap exactly, where the jerk integral is 1/lam^5 of the
+            # fastest's (a start at the fastest's duration has the whole slack still to
+            # travel). Torques do not scale with it (gravity stays): with a robot it is
+            # the start only if its true peaks meet the torque limits too
             start = ClampedCubicSpline.from_nodes(t[0] + lam * (grid - t[0]), traj(grid),
                                                   traj(grid, 2) / lam**2)
-        else:  # a moving end would not stay put: the fastest motion itself
+            if any(kind.needs_robot for kind in self.kinds) and check(
+                    start, self.kinds, self.m, self._dynamics).violations():
+                start = None
+        if start is None:  # a moving end would not stay put: the fastest motion
             start = ClampedCubicSpline.from_nodes(grid, traj(grid), traj(grid, 2))
         prob._phase, prob._start = "jerk", start
         prob._cap = fastest.duration * lam
