@@ -145,6 +145,22 @@ def test_a_large_slack_is_used_whole(smooth):
     assert J[1] == pytest.approx(J[0], rel=1e-5)
 
 
+def test_a_large_slack_from_a_moving_start():
+    """A moving start does not stay put under a slow-down: the smoothing starts from
+    the jerk-optimal spline through the waypoints on the stretched durations, which
+    meets the ends and here every limit. With slack 100 the whole cap is used (from
+    the fastest motion it stopped 5e-5 short after 455 iterations); the start state
+    is exact."""
+    v0 = [0.3, 0.0]
+    fastest = jk.time_optimal(WP, limits=LIM, v_start=v0)
+    sol = jk.time_optimal(WP, limits=LIM, v_start=v0, slack=100.0)
+    assert sol.duration == pytest.approx(101.0 * fastest.duration, rel=1e-7)
+    np.testing.assert_allclose(sol.trajectory(0.0, 1), v0, atol=1e-8)
+    np.testing.assert_allclose(sol.trajectory(0.0, 2), 0.0, atol=1e-8)
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), WP, atol=1e-8)
+    assert_limits(sol.trajectory, LIM, 2)
+
+
 def test_a_large_slack_with_torque_limits():
     """With a robot the slowed-down start is taken when its torques meet the limits
     (gravity does not slow down): the UR5 through three waypoints with slack 100 uses

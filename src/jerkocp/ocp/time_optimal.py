@@ -150,7 +150,16 @@ class TimeOptimalProblem(WaypointProblem):
             if any(kind.needs_robot for kind in self.kinds) and check(
                     start, self.kinds, self.m, self._dynamics).violations():
                 start = None
-        if start is None:  # a moving end would not stay put: the fastest motion
+        if start is None and not at_rest:
+            # a moving end would not stay put: the jerk-optimal spline through the
+            # waypoints on the fastest motion's durations stretched to the cap, which
+            # meets the ends exactly, if it meets every limit too
+            h = np.diff(traj.x[::k]) * lam
+            through = prob._through(h)
+            if through is not None and prob._meets_ends(through) and not check(
+                    through, self.kinds, self.m, self._dynamics).violations():
+                start = through
+        if start is None:  # the fastest motion itself
             start = ClampedCubicSpline.from_nodes(grid, traj(grid), traj(grid, 2))
         prob._phase, prob._start = "jerk", start
         prob._cap = fastest.duration * lam

@@ -554,6 +554,16 @@ class WaypointProblem(Formulation):
         if self._user_g:
             return False
         s = self._guess(settings, None)
+        if not self._meets_ends(s):
+            return False
+        from .check import check
+
+        return not check(s, self.kinds, self.m, self._dynamics).violations()
+
+    def _meets_ends(self, s):
+        """Whether the spline ``s`` through the waypoints has the fixed end
+        accelerations (to 1e-9 of their size; :meth:`_through` frees them when they
+        would over-determine the grid)."""
         for name, end in (("a_start", 0), ("a_end", -1)):
             want = self._v[name]
             if want is not None:
@@ -561,9 +571,7 @@ class WaypointProblem(Formulation):
                 scale = 1.0 + np.abs(want).max(initial=0.0)
                 if not np.allclose(got, want, rtol=0, atol=1e-9 * scale):
                     return False
-        from .check import check
-
-        return not check(s, self.kinds, self.m, self._dynamics).violations()
+        return True
 
     def _times(self, tr, x, sc):
         d = tr.unpack(x)[4]
