@@ -134,14 +134,13 @@ def test_a_large_slack_is_used_whole(smooth):
     motion within the cap is one motion at every scale: it uses the whole cap and its
     jerk integral falls as T^-5 (the helper found slack 100 stopping at 0.67 of the
     cap with 14 times the jerk integral: the objective's unit was the fastest motion's,
-    (1 + slack)^5 too large). Both solves' work is reported."""
+    (1 + slack)^5 too large)."""
     fastest = jk.time_optimal(WP, limits=LIM)
     J = []
     for slack in (1.0, 100.0):
         sol = jk.time_optimal(WP, limits=LIM, slack=slack, smooth_subdivisions=smooth)
         assert sol.duration == pytest.approx(fastest.duration * (1 + slack), rel=1e-6)
         J.append(sol.jerk_cost.sum() * (1 + slack) ** 5)
-        assert sol.iterations == fastest.iterations + sol.stats["iter_count"]
     assert J[1] == pytest.approx(J[0], rel=1e-5)
 
 
@@ -181,6 +180,32 @@ def test_a_large_slack_with_torque_limits():
     assert np.all(np.abs(tau) <= lim.max_torque * (1 + 1e-6))
 
 
+def test_iterations_and_time_count_every_solver_call(monkeypatch):
+    """``iterations`` sums the solver's iterations over every call, as ``solve_time``
+    sums their time: both solves of a slack and the torque refinement rounds (the
+    helper found 35 reported for 299 run)."""
+    import jerkocp.ocp.solve as solve
+
+    calls = []
+    real = solve.raise_for_status
+
+    def spy(spec, stats):
+        calls.append(stats["iter_count"])
+        return real(spec, stats)
+
+    monkeypatch.setattr(solve, "raise_for_status", spy)
+    sol = jk.time_optimal(WP, limits=LIM, slack=0.1)
+    assert len(calls) >= 2 and sol.iterations == sum(calls)
+    ur5 = jk.robots.load("ur5")
+    calls.clear()
+    lim = Limits.from_model(ur5, max_torque=[150.0, 60.0, 40.0, 28.0, 28.0, 28.0])
+    prob = jk.JerkProblem(np.linspace(0.0, 1.2, 13), [0.0, -1.2, 1.0, -0.5, 0.3, 0.0],
+                          [1.0, -0.4, 0.3, -1.2, -0.5, 0.8], limits=lim, robot=ur5)
+    sol = prob.solve(torque_samples=0)
+    assert sol.refinements >= 1 and len(calls) == sol.refinements + 1
+    assert sol.iterations == sum(calls) > sol.stats["iter_count"]
+
+
 def test_a_start_at_unix_time():
     """Breakpoints near 1.7e9 s round to 2.4e-7 s: the end acceleration of the last
     piece, evaluated over a difference of two rounded breakpoints, misses zero by the
@@ -193,6 +218,10 @@ def test_a_start_at_unix_time():
     assert sol.duration == pytest.approx(at0.duration, abs=1e-6)
     np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), WP, atol=1e-8)
     np.testing.assert_allclose(sol.waypoint_times - t0, at0.waypoint_times, atol=1e-6)
+    # at 1e13 s breakpoints round to 2e-3 s: far beyond what the excuse covers (the
+    # helper found 1e15 returned with a_end 0.34 instead of 0 and a waypoint missed)
+    with pytest.raises(jk.SolverError, match="violates equalities"):
+        jk.TimeOptimalProblem(WP, limits=LIM, initial_times=1e13 + np.arange(4.0)).solve()
 
 
 def test_ur5_torque_limits_hold_between_samples():
@@ -344,7 +373,8 @@ def test_compiled_torque_route_equals_the_casadi_graph(monkeypatch):
     plain = jk.time_optimal(wp, limits=lim, robot=ur5)
     BUILT.clear()
     assert fast.duration == pytest.approx(plain.duration, rel=1e-9)
-    assert fast.iterations == plain.iterations
+    assert fast.stats["iter_count"] == plain.stats["iter_count"]  # the last round's
+    assert fast.refinements == plain.refinements
     assert fast.check.ratios["torque"] <= 1.0 and fast.check.ratios["torque"] > 0.99
 
 

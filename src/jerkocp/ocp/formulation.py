@@ -102,6 +102,21 @@ class Built:
     keep: object = None  #: what must live as long as the solver (its numpy callbacks)
 
 
+#: the most that the rounding of breakpoints (times near 1.7e9 s round to 2.4e-7 s) may
+#: excuse of a miss, in multiples of EQ_TOL: beyond it the times are too large for
+#: float64 to carry the motion at that tolerance (at 1e15 s they round to 0.125 s)
+TIME_ROUNDING_CAP = 100.0
+
+
+def beyond_rounding(miss, value_bound, time_bound, unit):
+    """A miss (real units) in ``unit``s, less what float64 rounding explains: 16 times
+    the rounding bound of the values, and 16 times that of the breakpoints, this one
+    at most :data:`TIME_ROUNDING_CAP` tolerances."""
+    excuse = 16.0 * value_bound / unit + np.minimum(16.0 * time_bound / unit,
+                                                    TIME_ROUNDING_CAP * EQ_TOL)
+    return np.maximum(0.0, miss / unit - excuse)
+
+
 #: below this half-range positions are taken as not moving (a unit's square and fifth
 #: powers would underflow)
 MIN_SCALE = 1e-100
@@ -582,8 +597,8 @@ class Formulation:
         float64 rounding of the spline's own numbers explains: evaluated on the
         real-unit cubics that are returned, less 16 times the rounding bound of that
         evaluation (the terms' magnitudes, and the rounding of the breakpoints times
-        the next derivative), divided by ``r_pos`` (positions) and the solve's units
-        ``r / f``, ``r / f^2``.
+        the next derivative, this part at most :data:`TIME_ROUNDING_CAP` tolerances),
+        divided by ``r_pos`` (positions) and the solve's units ``r / f``, ``r / f^2``.
 
         So they measure the spline the user gets, not only the solver's variables: a
         result that wandered far off in a flat direction (positions of 1e12 on an
@@ -602,17 +617,16 @@ class Formulation:
         a1 = np.vstack([2.0 * c1[1:], last[2][None]])
         dt = eps * np.abs(t[1:])[:, None]  # the rounding of each piece's end time
         ah, bh, ch = np.abs(h * c2), np.abs(h * h * c1), np.abs(h**3 * c0)
-        bound_q = eps * (np.abs(c3) + ah + bh + ch + np.abs(q1)) + dt * np.abs(ve)
-        bound_v = (eps * (np.abs(c2) + 2 * np.abs(h * c1) + 3 * np.abs(h * h * c0) + np.abs(v1))
-                   + dt * np.abs(ae))
-        bound_a = eps * (2 * np.abs(c1) + 6 * np.abs(h * c0) + np.abs(a1)) + dt * 6 * np.abs(c0)
-
-        def beyond(res, bound):
-            return np.maximum(0.0, res - 16.0 * bound)
-
-        return np.concatenate([(beyond(np.abs(qe - q1), bound_q) / r_pos).ravel(),
-                               (beyond(np.abs(ve - v1), bound_v) * f / r).ravel(),
-                               (beyond(np.abs(ae - a1), bound_a) * f**2 / r).ravel()])
+        value_q = eps * (np.abs(c3) + ah + bh + ch + np.abs(q1))
+        value_v = eps * (np.abs(c2) + 2 * np.abs(h * c1) + 3 * np.abs(h * h * c0) + np.abs(v1))
+        value_a = eps * (2 * np.abs(c1) + 6 * np.abs(h * c0) + np.abs(a1))
+        units = (r_pos, r / f, r / f**2)
+        misses = (np.abs(qe - q1), np.abs(ve - v1), np.abs(ae - a1))
+        values = (value_q, value_v, value_a)
+        timing = (dt * np.abs(ve), dt * np.abs(ae), dt * 6 * np.abs(c0))
+        return np.concatenate([beyond_rounding(miss, value, time_, unit).ravel()
+                               for miss, value, time_, unit
+                               in zip(misses, values, timing, units, strict=True)])
 
     def check(self, built, numbers, x, traj, settings):
         chk = check(traj, self.kinds, self.m, self._dynamics, settings.check_density)

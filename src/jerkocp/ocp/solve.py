@@ -115,6 +115,8 @@ class Solution:
     status : str
         The solver's return status (e.g. Ipopt's ``Solve_Succeeded``).
     iterations : int or None
+        The solver's iterations, summed over its calls (all refinement rounds and
+        retries, as ``solve_time``); ``stats["iter_count"]`` has the last call's.
     solve_time : float
         Wall time of the solver calls in seconds (all refinement rounds).
     build_time : float
@@ -251,6 +253,7 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
     elapsed = built_time = 0.0
     rounds = 0
     tried = set()  # the barrier strategies of the attempts so far
+    iterations = None  # of every solver call: rounds and retries
     while True:
         t_build = time.perf_counter()
         built, lock, fresh = problem.built(spec, settings, ref)
@@ -264,6 +267,8 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
             res = built.solver(x0=x0, **numbers.inputs)
             stats = built.solver.stats()
         elapsed += time.perf_counter() - t0
+        if stats.get("iter_count") is not None:
+            iterations = (iterations or 0) + int(stats["iter_count"])
         if interrupted():
             raise KeyboardInterrupt
         try:
@@ -294,8 +299,9 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         chk = problem.check(built, numbers, x, traj, settings)
         bad = chk.violations(RTOL)
         if not bad:
-            return problem.solution(traj, chk, res, stats, status, rounds, elapsed,
-                                    built_time, spec, method, numbers)
+            sol = problem.solution(traj, chk, res, stats, status, rounds, elapsed,
+                                   built_time, spec, method, numbers)
+            return dataclasses.replace(sol, iterations=iterations)
         new = None if rounds >= settings.max_refinements else problem.refine(
             ref, chk, traj, bad, settings)
         if new is None:

@@ -25,7 +25,7 @@ from .._validation import MAX_VALUE, as_array, as_count, as_joint_values, as_pos
 from ..dynamics import robot_joints
 from .check import Evaluation
 from .constraints import Precheck
-from .formulation import MIN_SCALE, Formulation, Scaling, scale_positions
+from .formulation import MIN_SCALE, Formulation, Scaling, beyond_rounding, scale_positions
 from .solve import deprecated_settings, solve_checked, split_settings
 from .solvers import RETRIES, SolverSpec
 from .transcription import FREE
@@ -594,22 +594,24 @@ class WaypointProblem(Formulation):
         """The end accelerations' misses in the solve's units, beyond float64 rounding:
         at the end the last piece is evaluated over its duration, a difference of two
         rounded breakpoints (near 1.7e9 s, Unix times, 2.4e-7 s off the solver's), so
-        the jerk times that rounding is excused as :meth:`_join_residuals` excuses it."""
+        the jerk times that rounding is excused as :meth:`_join_residuals` excuses it,
+        up to :data:`~jerkocp.ocp.formulation.TIME_ROUNDING_CAP` tolerances."""
         eps = np.finfo(float).eps
         c = traj.c if traj.c.ndim == 3 else traj.c[..., None]
         h = traj.x[-1] - traj.x[-2]
+        unit = sc.r / sc.T0**2
         dev = []
         for key, t in (("a_start", traj.x[0]), ("a_end", traj.x[-1])):
             want = self._v[key]
             if want is None:
                 continue
             miss = np.abs(np.atleast_1d(traj(t, 2)) - want)
-            if key == "a_end":
-                c0, c1 = c[0, -1], c[1, -1]
-                bound = (eps * (2 * np.abs(c1) + 6 * np.abs(h * c0) + np.abs(want))
-                         + eps * abs(t) * 6 * np.abs(c0))
-                miss = np.maximum(0.0, miss - 16.0 * bound)
-            dev.append(np.abs(sc.scale(miss, 2)))
+            if key == "a_start":  # evaluated at its own breakpoint: exact
+                dev.append(miss / unit)
+                continue
+            c0, c1 = c[0, -1], c[1, -1]
+            value = eps * (2 * np.abs(c1) + 6 * np.abs(h * c0) + np.abs(want))
+            dev.append(beyond_rounding(miss, value, eps * abs(t) * 6 * np.abs(c0), unit))
         return np.concatenate(dev) if dev else np.zeros(0)
 
 
