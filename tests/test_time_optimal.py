@@ -160,16 +160,22 @@ def test_a_large_slack_from_a_moving_start():
     assert_limits(sol.trajectory, LIM, 2)
 
 
-def test_a_large_slack_with_torque_limits():
-    """With a robot the slowed-down start is taken when its torques meet the limits
-    (gravity does not slow down): the UR5 through three waypoints with slack 100 uses
-    the whole cap (started from the fastest motion instead it stops 1e-5 short, after
-    267 iterations) and meets its torque limits by pinocchio.rnea between the nodes."""
+def ur5_through_three():
+    """The UR5 through three waypoints with torque limits (shoulder 60, elbow 40 N m)."""
     ur5 = jk.robots.load("ur5")
     wp = np.array([[0.0, -1.2, 1.0, -0.5, 0.3, 0.0], [0.8, -0.8, 0.6, -1.0, -0.2, 0.5],
                    [1.5, -0.4, 0.2, -1.5, -0.8, 1.0]])
     lim = Limits.from_model(ur5, max_acceleration=6.0, max_jerk=60.0,
                             max_torque=[150.0, 60.0, 40.0, 28.0, 28.0, 28.0])
+    return ur5, wp, lim
+
+
+def test_a_large_slack_with_torque_limits():
+    """With a robot the slowed-down start is taken when its torques meet the limits
+    (gravity does not slow down): the UR5 through three waypoints with slack 100 uses
+    the whole cap (started from the fastest motion instead it stops 1e-5 short, after
+    267 iterations) and meets its torque limits by pinocchio.rnea between the nodes."""
+    ur5, wp, lim = ur5_through_three()
     fastest = jk.time_optimal(wp, limits=lim, robot=ur5)
     sol = jk.time_optimal(wp, limits=lim, robot=ur5, slack=100.0)
     assert sol.duration == pytest.approx(101.0 * fastest.duration, rel=1e-7)
@@ -225,11 +231,7 @@ def test_a_start_at_unix_time():
 
 
 def test_ur5_torque_limits_hold_between_samples():
-    ur5 = jk.robots.load("ur5")
-    wp = np.array([[0.0, -1.2, 1.0, -0.5, 0.3, 0.0], [0.8, -0.8, 0.6, -1.0, -0.2, 0.5],
-                   [1.5, -0.4, 0.2, -1.5, -0.8, 1.0]])
-    lim = Limits.from_model(ur5, max_acceleration=6.0, max_jerk=60.0,
-                            max_torque=[150.0, 60.0, 40.0, 28.0, 28.0, 28.0])
+    ur5, wp, lim = ur5_through_three()
     sol = jk.time_optimal(wp, limits=lim, robot=ur5)
     traj = sol.trajectory
     ts = np.unique(np.r_[np.linspace(0, sol.duration, 6001), traj.x])
