@@ -115,6 +115,11 @@ def test_smoothing_on_finer_intervals():
     ts = np.linspace(0.0, moving.duration, 1001)
     for nu in range(3):
         np.testing.assert_allclose(start(ts, nu), moving.trajectory(ts, nu), atol=1e-9)
+    # set on a problem, it is validated as in the constructor
+    prob.smooth_subdivisions = 12
+    assert prob.smooth_subdivisions == 12
+    with pytest.raises(ValueError, match="`smooth_subdivisions` must be a multiple"):
+        prob.smooth_subdivisions = 6
     # one joint, a repeat, a start time of 2 s
     wp = [0.0, 0.8, 0.8, -0.3]
     lim = Limits(max_velocity=1.0, max_acceleration=3.0, max_jerk=20.0)

@@ -384,6 +384,13 @@ def test_a_stop_on_free_durations_says_what_may_help(monkeypatch):
     assert got.value.status == "Maximum_Iterations_Exceeded"
     with pytest.raises(SolverError, match=r"^Ipopt did not converge \(solver status"):
         TimeJerkProblem(wp, time_weight=1.0).solve(max_iter=5)
+
+    def failed_restoration(spec, stats):
+        raise SolverError("Ipopt did not converge", status="Restoration_Failed")
+
+    monkeypatch.setattr(solve, "raise_for_status", failed_restoration)
+    with pytest.raises(SolverError, match=r"give `initial_times`.*Restoration_Failed"):
+        TimeJerkProblem(wp, time_weight=1.0).solve(max_iter=5)
     with pytest.raises(SolverError, match=r"^Ipopt did not converge \(solver status"):
         jk.JerkProblem(np.linspace(0, 1, 11), 0.0, 1.0,
                        limits=jk.Limits(max_velocity=2.0)).solve()

@@ -231,11 +231,11 @@ NONCONVEX_STOPS = {"Maximum_Iterations_Exceeded", "Restoration_Failed",
 
 
 def with_hint(problem, spec, exc):
-    """``exc``, or for a stop of :data:`NONCONVEX_STOPS` on free durations under the
-    library's own iteration limit, the same ``SolverError`` saying what may help."""
+    """``exc``, or for a stop of :data:`NONCONVEX_STOPS` on free durations (not at an
+    iteration limit the caller set), the same ``SolverError`` saying what may help."""
     if (problem.timing != FREE or exc.status not in NONCONVEX_STOPS
-            or "max_iter" in spec.given):
-        return exc
+            or (exc.status == "Maximum_Iterations_Exceeded" and "max_iter" in spec.given)):
+        return exc  # (the caller's own iteration limit stopped it: nothing to suggest)
     return SolverError("Ipopt did not converge on these free durations (a nonconvex "
                        f"problem, solved from a guess): give `initial_times`, "
                        f"{problem._more_freedom()}", status=exc.status, stats=exc.stats)

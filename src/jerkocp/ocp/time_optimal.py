@@ -58,7 +58,7 @@ class TimeOptimalProblem(WaypointProblem):
         if not self._init_merged(waypoints, robot, initial_times, args):
             self._init_waypoints(waypoints, *args, initial_times)
         self._ends = (v_start, v_end, a_start, a_end, limits, robot)
-        self.smooth_subdivisions = self._smooth_count(smooth_subdivisions)
+        self.smooth_subdivisions = smooth_subdivisions
         if not any((k.order in (1, 2, 3) or k.needs_robot)
                    and np.any(np.isfinite(getattr(k, "limit", np.inf)))
                    for k in self.kinds):
@@ -94,6 +94,16 @@ class TimeOptimalProblem(WaypointProblem):
         self._given_waypoints = given
         self._wp_index = np.cumsum(keep) - 1
         return True
+
+    @property
+    def smooth_subdivisions(self):
+        """Intervals per segment of the smoothing solve (``slack`` > 0); setting it
+        validates it as the constructor does."""
+        return self._smooth_subdivisions
+
+    @smooth_subdivisions.setter
+    def smooth_subdivisions(self, value):
+        self._smooth_subdivisions = self._smooth_count(value)
 
     def _smooth_count(self, smooth_subdivisions):
         """The validated intervals per segment of the smoothing solve: a multiple of
