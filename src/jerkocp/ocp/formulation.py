@@ -117,6 +117,14 @@ def beyond_rounding(miss, value_bound, time_bound, unit):
     return np.maximum(0.0, miss / unit - excuse)
 
 
+def end_acceleration_rounding(c0, c1, h, t_end, target):
+    """The float64 rounding bounds ``(values, breakpoints)`` of a cubic piece's
+    acceleration ``2 c1 + 6 c0 h`` at its end ``t_end``, compared with ``target``."""
+    eps = np.finfo(float).eps
+    return (eps * (2 * np.abs(c1) + 6 * np.abs(h * c0) + np.abs(target)),
+            eps * np.abs(t_end) * 6 * np.abs(c0))
+
+
 #: below this half-range positions are taken as not moving (a unit's square and fifth
 #: powers would underflow)
 MIN_SCALE = 1e-100
@@ -619,11 +627,11 @@ class Formulation:
         ah, bh, ch = np.abs(h * c2), np.abs(h * h * c1), np.abs(h**3 * c0)
         value_q = eps * (np.abs(c3) + ah + bh + ch + np.abs(q1))
         value_v = eps * (np.abs(c2) + 2 * np.abs(h * c1) + 3 * np.abs(h * h * c0) + np.abs(v1))
-        value_a = eps * (2 * np.abs(c1) + 6 * np.abs(h * c0) + np.abs(a1))
+        value_a, timing_a = end_acceleration_rounding(c0, c1, h, t[1:, None], a1)
         units = (r_pos, r / f, r / f**2)
         misses = (np.abs(qe - q1), np.abs(ve - v1), np.abs(ae - a1))
         values = (value_q, value_v, value_a)
-        timing = (dt * np.abs(ve), dt * np.abs(ae), dt * 6 * np.abs(c0))
+        timing = (dt * np.abs(ve), dt * np.abs(ae), timing_a)
         return np.concatenate([beyond_rounding(miss, value, time_, unit).ravel()
                                for miss, value, time_, unit
                                in zip(misses, values, timing, units, strict=True)])

@@ -28,7 +28,6 @@ import numpy as np
 from .. import _budget
 from .._spline import ClampedCubicSpline
 from .._validation import as_array, as_count, as_times
-from .check import check
 from .formulation import Scaling
 from .solve import SolveSettings, solve_checked, split_settings
 from .solvers import SolverSpec
@@ -57,7 +56,7 @@ class TimeOptimalProblem(WaypointProblem):
         args = (v_start, v_end, a_start, a_end, limits, robot, subdivisions)
         if not self._init_merged(waypoints, robot, initial_times, args):
             self._init_waypoints(waypoints, *args, initial_times)
-        self._ends = (v_start, v_end, a_start, a_end, limits, robot)
+        self._ends = args[:-1]  # as given: the smoothing problem's set-up repeats it
         self.smooth_subdivisions = smooth_subdivisions
         if not any((k.order in (1, 2, 3) or k.needs_robot)
                    and np.any(np.isfinite(getattr(k, "limit", np.inf)))
@@ -67,6 +66,7 @@ class TimeOptimalProblem(WaypointProblem):
         self._phase = "time"
         self._cap = None
         self._start = None
+        self._F0 = None
 
     def _init_merged(self, waypoints, robot, initial_times, args):
         """Consecutive equal waypoints are one: the shortest motion passes them at the
@@ -127,9 +127,8 @@ class TimeOptimalProblem(WaypointProblem):
     def _smoothing_problem(self, fastest):
         """The problem of the smoothing solve: this one, or with ``smooth_subdivisions``
         intervals per segment through the same (distinct) waypoints, timed from the
-        fastest motion's waypoint times; its start is the fastest motion on its grid,
-        slowed down uniformly to the cap when the ends are at rest (and, with a robot,
-        that meets the torque limits)."""
+        fastest motion's waypoint times, with its start (:meth:`_smoothing_start`), cap
+        and objective unit (:meth:`_jerk_unit`, computed once)."""
         ks, k = self.smooth_subdivisions, self.subdivisions
         traj = fastest.trajectory
         if ks == k:
@@ -145,35 +144,38 @@ class TimeOptimalProblem(WaypointProblem):
         grid = np.r_[(t[:-1, None] + np.diff(t)[:, None] * (np.arange(split) / split))
                      .ravel(), t[-1]]
         lam = 1.0 + self.slack
+        prob._phase, prob._cap = "jerk", fastest.duration * lam
+        prob._start = prob._smoothing_start(traj, grid, lam, k)
+        prob._F0 = prob._jerk_unit(prob._time_unit(prob._cap))
+        return prob
+
+    def _smoothing_start(self, traj, grid, lam, k):
+        """Where the smoothing solve starts, from the fastest motion ``traj`` (``k``
+        intervals per segment) on this problem's ``grid``.
+
+        At rest, the fastest motion slowed down by ``lam``: it meets every kinematic
+        limit with room and the cap exactly, with 1/lam^5 of its jerk integral (a start
+        at the fastest duration has the whole slack still to travel). Torques do not
+        scale with it (gravity stays): with a robot it is the start only if it meets
+        the torque limits too. A moving end would not stay put under a slow-down: there
+        the jerk-optimal spline through the waypoints on the fastest durations
+        stretched to the cap, if it meets the ends and every limit. Else the fastest
+        motion itself."""
         v = self._v
         at_rest = not (np.any(v["v_start"]) or np.any(v["v_end"]) or any(
             v[e] is not None and np.any(v[e]) for e in ("a_start", "a_end")))
-        start = None
         if at_rest:
-            # at rest: slowed down by lam the motion meets every kinematic limit with
-            # room and the cap exactly, where the jerk integral is 1/lam^5 of the
-            # fastest's (a start at the fastest's duration has the whole slack still to
-            # travel). Torques do not scale with it (gravity stays): with a robot it is
-            # the start only if its true peaks meet the torque limits too
-            start = ClampedCubicSpline.from_nodes(t[0] + lam * (grid - t[0]), traj(grid),
-                                                  traj(grid, 2) / lam**2)
-            if any(kind.needs_robot for kind in self.kinds) and check(
-                    start, self.kinds, self.m, self._dynamics).violations():
-                start = None
-        if start is None and not at_rest:
-            # a moving end would not stay put: the jerk-optimal spline through the
-            # waypoints on the fastest motion's durations stretched to the cap, which
-            # meets the ends exactly, if it meets every limit too
-            h = np.diff(traj.x[::k]) * lam
-            through = prob._through(h)
-            if through is not None and prob._meets_ends(through) and not check(
-                    through, self.kinds, self.m, self._dynamics).violations():
-                start = through
-        if start is None:  # the fastest motion itself
-            start = ClampedCubicSpline.from_nodes(grid, traj(grid), traj(grid, 2))
-        prob._phase, prob._start = "jerk", start
-        prob._cap = fastest.duration * lam
-        return prob
+            t0 = traj.x[0]
+            slowed = ClampedCubicSpline.from_nodes(t0 + lam * (grid - t0), traj(grid),
+                                                   traj(grid, 2) / lam**2)
+            if not any(kind.needs_robot for kind in self.kinds) or self._meets_limits(slowed):
+                return slowed
+        else:
+            through = self._through(np.diff(traj.x[::k]) * lam)
+            if (through is not None and self._meets_ends(through)
+                    and self._meets_limits(through)):
+                return through
+        return ClampedCubicSpline.from_nodes(grid, traj(grid), traj(grid, 2))
 
     def _jerk_unit(self, T0):
         """The smoothing solve's objective unit: the jerk integral of the jerk-optimal
@@ -254,7 +256,7 @@ class TimeOptimalProblem(WaypointProblem):
         nseg = self.waypoints.shape[0] - 1
         if self._phase == "time":  # the duration in units of the first guess's
             return Scaling(c, r, T0, np.zeros(self.m), 1.0 / nseg, 0.0, T0 * nseg)
-        F0 = self._jerk_unit(T0)
+        F0 = self._F0  # set with the start, in this time unit (_smoothing_problem)
         return Scaling(c, r, T0, r**2 / (T0**5 * F0), 0.0, 1.0 / F0, F0)
 
     # ------------------------------------------------------------------ solving

@@ -25,7 +25,14 @@ from .._validation import MAX_VALUE, as_array, as_count, as_joint_values, as_pos
 from ..dynamics import robot_joints
 from .check import Evaluation
 from .constraints import Precheck
-from .formulation import MIN_SCALE, Formulation, Scaling, beyond_rounding, scale_positions
+from .formulation import (
+    MIN_SCALE,
+    Formulation,
+    Scaling,
+    beyond_rounding,
+    end_acceleration_rounding,
+    scale_positions,
+)
 from .solve import deprecated_settings, solve_checked, split_settings
 from .solvers import RETRIES, SolverSpec
 from .transcription import FREE
@@ -554,8 +561,10 @@ class WaypointProblem(Formulation):
         if self._user_g:
             return False
         s = self._guess(settings, None)
-        if not self._meets_ends(s):
-            return False
+        return self._meets_ends(s) and self._meets_limits(s)
+
+    def _meets_limits(self, s):
+        """Whether the spline ``s`` meets every limit on its true peaks."""
         from .check import check
 
         return not check(s, self.kinds, self.m, self._dynamics).violations()
@@ -596,7 +605,6 @@ class WaypointProblem(Formulation):
         rounded breakpoints (near 1.7e9 s, Unix times, 2.4e-7 s off the solver's), so
         the jerk times that rounding is excused as :meth:`_join_residuals` excuses it,
         up to :data:`~jerkocp.ocp.formulation.TIME_ROUNDING_CAP` tolerances."""
-        eps = np.finfo(float).eps
         c = traj.c if traj.c.ndim == 3 else traj.c[..., None]
         h = traj.x[-1] - traj.x[-2]
         unit = sc.r / sc.T0**2
@@ -609,9 +617,8 @@ class WaypointProblem(Formulation):
             if key == "a_start":  # evaluated at its own breakpoint: exact
                 dev.append(miss / unit)
                 continue
-            c0, c1 = c[0, -1], c[1, -1]
-            value = eps * (2 * np.abs(c1) + 6 * np.abs(h * c0) + np.abs(want))
-            dev.append(beyond_rounding(miss, value, eps * abs(t) * 6 * np.abs(c0), unit))
+            value, timing = end_acceleration_rounding(c[0, -1], c[1, -1], h, t, want)
+            dev.append(beyond_rounding(miss, value, timing, unit))
         return np.concatenate(dev) if dev else np.zeros(0)
 
 
