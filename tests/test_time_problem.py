@@ -140,18 +140,44 @@ def test_ipopt_infeasible_on_free_durations_is_not_a_proof():
     ([0.0, 0.5, 0.5], 1.0), ([0.0, 1.0, 1.0, 2.0], 1.0), ([0.0, 1.0, 1.0, 2.0], 1e-3),
     ([[0.0, 0.0], [1.0, 1.0], [1.0, 1.0], [0.0, 2.0]], 1.0)])
 def test_repeated_waypoints(waypoints, time_weight):
-    """A segment between two equal waypoints still turns the motion round: its first
-    guess is a fifth of a typical segment, not a vanishing one (these ended in a
-    SolverError)."""
+    """Consecutive equal waypoints are passed at one instant: a loop between them only
+    adds time and jerk, and the best motion through the distinct waypoints passes them
+    all. Before the merge a loop came back as a local optimum ([0, 0], [1, 0.5],
+    [1, 0.5], [2, -0.3], [2.5, 0.2] with limits: 11.30 against 9.25) or a SolverError."""
     lim = jk.Limits(max_velocity=1.0, max_acceleration=3.0, max_jerk=30.0)
+    W = np.asarray(waypoints, float)
     sol = jk.TimeJerkProblem(waypoints, time_weight=time_weight, limits=lim).solve()
-    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), waypoints, atol=1e-8)
-    assert np.all(np.diff(sol.waypoint_times) > 0)
+    t = sol.waypoint_times
+    assert t.shape == (len(waypoints),)
+    np.testing.assert_allclose(sol.trajectory(t), waypoints, atol=1e-8)
+    W2 = W.reshape(len(W), -1)
+    same = np.r_[False, np.all(W2[1:] == W2[:-1], axis=1)]
+    assert np.all(np.diff(t)[same[1:]] == 0) and np.all(np.diff(t)[~same[1:]] > 0)
+    ref = jk.TimeJerkProblem(W[~same], time_weight=time_weight, limits=lim).solve()
+    assert sol.objective == pytest.approx(ref.objective, rel=1e-9)
     assert max(sol.check.ratios[k] for k in ("velocity", "acceleration", "jerk")) <= 1 + 1e-6
 
 
+def test_repeated_waypoint_loop_is_worse():
+    """The five-waypoint case that came back with a loop: the distinct waypoints'
+    optimum, checked against scipy (its clamped spline through the distinct waypoints
+    at the returned times has the same jerk integral) and below the old answer."""
+    from scipy.interpolate import CubicSpline
+
+    W = np.array([[0, 0], [1, 0.5], [1, 0.5], [2, -0.3], [2.5, 0.2]], float)
+    lim = jk.Limits(max_velocity=2.0, max_acceleration=5.0, max_jerk=50.0)
+    sol = jk.TimeJerkProblem(W, time_weight=1.0, limits=lim).solve()
+    t = sol.waypoint_times
+    assert t[1] == t[2]
+    rest = (1, np.zeros(2))
+    cs = CubicSpline(np.delete(t, 2), np.delete(W, 2, axis=0), bc_type=(rest, rest))
+    J = float(np.sum((6 * cs.c[0]) ** 2 * np.diff(np.delete(t, 2))[:, None]))
+    assert sol.objective == pytest.approx(t[-1] + J, rel=1e-9)
+    assert sol.objective < 11.29  # the loop's local optimum was 11.2976
+
+
 @pytest.mark.parametrize("waypoints, time_weight, start", [
-    ([0.0, 0.5, 0.5], 1e-3, (8.0, 2.0)), ([0.7, 0.8, -1.0], 648.9287041580816, (0.5, 1.3))])
+    ([0.0, 0.5, 0.45], 1e-3, (8.0, 2.0)), ([0.7, 0.8, -1.0], 648.9287041580816, (0.5, 1.3))])
 def test_uneven_segments_against_scipy(waypoints, time_weight, start):
     """Segments whose best durations differ a lot from what their moves suggest (these
     ended in a SolverError: a guess shaped by the moves alone sent Ipopt's first steps
@@ -394,3 +420,52 @@ def test_a_stop_on_free_durations_says_what_may_help(monkeypatch):
     with pytest.raises(SolverError, match=r"^Ipopt did not converge \(solver status"):
         jk.JerkProblem(np.linspace(0, 1, 11), 0.0, 1.0,
                        limits=jk.Limits(max_velocity=2.0)).solve()
+
+
+def _binding_velocity_case(seed):
+    """Random walks whose velocity limit binds (the first guess reaches it): four of
+    80 such problems that ended in "violates velocity after 4 refinement rounds"."""
+    r = np.random.default_rng([11, seed])
+    m, n = int(r.integers(1, 7)), int(r.integers(3, 21))
+    W = np.cumsum(r.normal(size=(n, m)), axis=0)
+    mv = float(np.abs(np.diff(W, axis=0)).max())
+    lim = {"max_velocity": mv * 10 ** r.uniform(-0.7, 0.3)}
+    if seed % 4 == 1:
+        lim["max_acceleration"] = mv * 10 ** r.uniform(-0.5, 0.5)
+    return W, Limits(**lim), float(10 ** r.uniform(-1, 3))
+
+
+def _velocity_peaks(traj, samples=997):
+    """|v| per joint: the analytic extremum of each interval's quadratic, and a dense
+    sampling at a prime count per interval (nothing the library evaluates)."""
+    c = traj.c if traj.c.ndim == 3 else traj.c[..., None]
+    h = np.diff(traj.x)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.clip(np.nan_to_num(-c[1] / (3 * c[0])), 0, h)
+    v = [3 * c[0] * tau**2 + 2 * c[1] * tau + c[2]]
+    s = h[:, :, None] * np.linspace(0, 1, samples)  # (n-1, 1, K)
+    v.append((3 * c[0][..., None] * s**2 + 2 * c[1][..., None] * s + c[2][..., None])
+             .transpose(0, 2, 1).reshape(-1, c.shape[2]))
+    return np.max([np.abs(x).max(0) for x in v], axis=0)
+
+
+@pytest.mark.parametrize("seed", [20, 21, 60, 68])
+def test_a_binding_velocity_limit_holds_between_nodes(seed):
+    W, lim, tw = _binding_velocity_case(seed)
+    sol = TimeJerkProblem(W, time_weight=tw, limits=lim, subdivisions=4).solve()
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), W, atol=1e-8)
+    assert np.all(_velocity_peaks(sol.trajectory) <= lim.max_velocity * (1 + 1e-6))
+    assert sol.refinements == 0  # every interval bounded from the start
+
+
+def test_the_last_refinement_round_bounds_every_interval(monkeypatch):
+    """With the guess's nearness rule off, bounding only the exceeded intervals chases
+    the velocity peak; the last round allowed bounds them all, so one round is enough."""
+    import jerkocp.ocp.time_problem as tp
+
+    monkeypatch.setattr(tp, "LAZY_NEAR", np.inf)
+    W, lim, tw = _binding_velocity_case(20)
+    sol = TimeJerkProblem(W, time_weight=tw, limits=lim, subdivisions=4).solve(
+        max_refinements=1)
+    assert sol.refinements == 1
+    assert np.all(_velocity_peaks(sol.trajectory) <= lim.max_velocity * (1 + 1e-6))

@@ -344,11 +344,16 @@ class Formulation:
                     if type(k).violating_intervals is not LimitKind.violating_intervals}
         return Refinement(samples, hull)
 
-    def refine(self, ref, chk, traj, bad, settings, spread=0.05):
+    def refine(self, ref, chk, traj, bad, settings, spread=0.05, last=False):
         """The next round's :class:`Refinement` for the limits named in ``bad``, or
         ``None`` when nothing more can be added: the polished torque-peak instants and
         their neighbours at ``spread`` of the interval on either side (the peak moves a
-        little when the solve bounds it), and the intervals whose hulls were exceeded."""
+        little when the solve bounds it), and the intervals whose hulls were exceeded.
+        ``last`` (no round after this one): the hulls of every interval, for the kinds
+        exceeded. Bounding only the exceeded intervals can chase the peak round after
+        round: with free durations and a velocity limit alone the solver moves it to
+        an interval not yet bounded (5 of 80 random waypoint problems still exceeded
+        their velocity limit by 22-147 % after four rounds)."""
         idx, fr = ref.samples
         hull = dict(ref.hull)
         added = False
@@ -368,6 +373,8 @@ class Formulation:
                 new = kind.violating_intervals(ev, RTOL)
                 if new is None or np.all(np.isin(new, hull[kind.name])):
                     return None
+                if last:
+                    new = np.arange(self.n - 1)
                 hull[kind.name] = np.union1d(hull[kind.name], new)
                 added = True
             else:

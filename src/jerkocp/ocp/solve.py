@@ -303,7 +303,7 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
                                    built_time, spec, method, numbers)
             return dataclasses.replace(sol, iterations=iterations)
         new = None if rounds >= settings.max_refinements else problem.refine(
-            ref, chk, traj, bad, settings)
+            ref, chk, traj, bad, settings, last=rounds + 1 == settings.max_refinements)
         if new is None:
             raise violation_error(chk, bad, rounds, status, stats)
         ref = new

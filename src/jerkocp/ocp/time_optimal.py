@@ -27,11 +27,11 @@ import numpy as np
 
 from .. import _budget
 from .._spline import ClampedCubicSpline
-from .._validation import as_array, as_count, as_times
+from .._validation import as_array, as_count
 from .formulation import Scaling
 from .solve import SolveSettings, solve_checked, split_settings
 from .solvers import SolverSpec
-from .time_problem import WaypointProblem, as_waypoints
+from .time_problem import WaypointProblem
 
 __all__ = ["TimeOptimalProblem", "time_optimal"]
 
@@ -67,33 +67,6 @@ class TimeOptimalProblem(WaypointProblem):
         self._cap = None
         self._start = None
         self._F0 = None
-
-    def _init_merged(self, waypoints, robot, initial_times, args):
-        """Consecutive equal waypoints are one: the shortest motion passes them at the
-        same instant, a segment of no duration (which Ipopt can only approach, with a
-        KKT matrix going singular: Error_In_Step_Computation on one in eight random walks
-        with repeats). The problem is set up through the distinct waypoints, and
-        ``waypoint_times`` repeats their times. ``False`` (nothing merged) when there
-        are no repeats, or when the merged path would be refused (too few intervals
-        for the end conditions): the caller sets up the waypoints as given."""
-        given, scalar = as_waypoints(waypoints, robot)
-        keep = np.r_[True, np.any(given[1:] != given[:-1], axis=1)]
-        if keep.all() or keep.sum() < 2:
-            return False
-        times = None
-        if initial_times is not None:  # validated as given, whatever the merge drops
-            times = as_times(initial_times, "initial_times")
-            if times.size != keep.size:
-                return False  # the set-up as given says so
-            times = times[keep]
-        try:
-            self._init_waypoints(given[keep], *args, times)
-        except ValueError:
-            return False
-        self._scalar = scalar
-        self._given_waypoints = given
-        self._wp_index = np.cumsum(keep) - 1
-        return True
 
     @property
     def smooth_subdivisions(self):
@@ -223,18 +196,6 @@ class TimeOptimalProblem(WaypointProblem):
     # ------------------------------------------------------------------ Formulation hooks
     def _structure(self):
         return super()._structure() + (self._phase,)
-
-    def _waypoint_times(self, traj):
-        times = super()._waypoint_times(traj)
-        index = getattr(self, "_wp_index", None)
-        return times if index is None else times[index]
-
-    def _precheck_context(self):
-        ctx = super()._precheck_context()
-        given = getattr(self, "_given_waypoints", None)
-        if given is not None:  # the waypoints' names are the caller's indices
-            ctx.points = [(f"waypoints[{k}]", q) for k, q in enumerate(given)]
-        return ctx
 
     def _objective_terms(self):
         return ("time",) if self._phase == "time" else ("jerk",)

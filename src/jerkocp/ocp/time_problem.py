@@ -11,6 +11,7 @@ instants and their true peaks checked.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import casadi as ca
@@ -218,6 +219,9 @@ def acceleration_through(t, fixed, q_fixed, v_start, v_end, node):
 #: segments takes seconds)
 ENDS_RESTARTS = 5
 ENDS_RESTART_SEGMENTS = 30
+
+
+LAZY_NEAR = 0.9  # a first guess this near a lazily bounded limit bounds every interval
 
 
 class WaypointProblem(Formulation):
@@ -468,6 +472,30 @@ class WaypointProblem(Formulation):
             h = h * worst * 1.001
         return h
 
+    def initial_refinement(self, settings):
+        """The velocity hulls of every interval when the first guess comes near the
+        velocity limit (:data:`LAZY_NEAR` of it, anywhere between nodes), else of none
+        (and the position hulls of none: the rounds add them where exceeded). Where
+        the velocity limit binds, bounding only the intervals the check finds exceeded
+        chases the peak round after round, as the durations move it to intervals not
+        yet bounded: on 80 random waypoint problems (half of them with the velocity
+        limit binding), 6 still exceeded it by 22-147 % after four rounds, and all 80
+        took 3x the time of bounding every interval from the start, which solved them
+        all. Where it does not bind (the benchmark's UR5 paths: their guesses stay
+        below 0.58 of the velocity limit), the lazy rows keep the NLP small: 0.9 s
+        against 1.4 s through 101 waypoints."""
+        ref = super().initial_refinement(settings)
+        if not ref.hull:
+            return ref
+        ev = Evaluation(self._guess(settings, None))
+        hull = dict(ref.hull)
+        for kind in self.kinds:
+            if kind.name in hull and kind.order == 1:
+                near = kind.violating_intervals(ev, LAZY_NEAR - 1.0)
+                if near is not None and near.size:
+                    hull[kind.name] = np.arange(self.n - 1)
+        return dataclasses.replace(ref, hull=hull)
+
     def restart(self, built, numbers, x, chk):
         """The last result slowed down uniformly until the limits it exceeded hold, with a
         margin for the conservativeness of the hull rows being added (velocity, jerk and
@@ -589,12 +617,48 @@ class WaypointProblem(Formulation):
     def _end_velocities(self):
         return self._v["v_start"], self._v["v_end"]
 
+    def _init_merged(self, waypoints, robot, initial_times, args):
+        """Consecutive equal waypoints are one: the optimal motion passes them at the
+        same instant, a segment of no duration. (Any motion through the distinct
+        waypoints is one through all, with that segment, and any motion through all
+        passes the distinct ones, so the two optima are equal; a loop between equal
+        waypoints only costs time and jerk.) Ipopt can only approach a segment of no
+        duration, with a KKT matrix going singular: Error_In_Step_Computation on one in
+        eight random walks with repeats, or a loop left in as a local optimum (22 %
+        above the optimum of k_T T + J on a five-waypoint case). The problem is set up
+        through the distinct waypoints, and ``waypoint_times`` repeats their times.
+        ``False`` (nothing merged) when there are no repeats, or when the merged path
+        would be refused (too few intervals for the end conditions): the caller sets
+        up the waypoints as given."""
+        given, scalar = as_waypoints(waypoints, robot)
+        keep = np.r_[True, np.any(given[1:] != given[:-1], axis=1)]
+        if keep.all() or keep.sum() < 2:
+            return False
+        times = None
+        if initial_times is not None:  # validated as given, whatever the merge drops
+            times = as_times(initial_times, "initial_times")
+            if times.size != keep.size:
+                return False  # the set-up as given says so
+            times = times[keep]
+        try:
+            self._init_waypoints(given[keep], *args, times)
+        except ValueError:
+            return False
+        self._scalar = scalar
+        self._given_waypoints = given
+        self._wp_index = np.cumsum(keep) - 1
+        return True
+
     def _waypoint_times(self, traj):
-        return self._node_times[::self.subdivisions].copy()
+        times = self._node_times[::self.subdivisions].copy()
+        index = getattr(self, "_wp_index", None)
+        return times if index is None else times[index]
 
     def _precheck_context(self):
         v = self._v
-        points = [(f"waypoints[{k}]", q) for k, q in enumerate(self.waypoints)]
+        # with equal waypoints merged (_init_merged) the names are the caller's indices
+        given = getattr(self, "_given_waypoints", self.waypoints)
+        points = [(f"waypoints[{k}]", q) for k, q in enumerate(given)]
         ends = [("v_start", self.waypoints[0], v["v_start"], v["a_start"]),
                 ("v_end", self.waypoints[-1], v["v_end"], v["a_end"])]
         return Precheck(points=points, ends=ends)
@@ -653,6 +717,12 @@ class TimeJerkProblem(WaypointProblem):
         Strictly increasing waypoint times to start from (and whose first entry is kept);
         by default a guess from the limits and the price of time.
 
+    Notes
+    -----
+    Consecutive equal waypoints are passed at one instant (``waypoint_times`` repeats
+    it): a loop between them would only add time and jerk. ``waypoints`` then holds
+    the distinct waypoints solved through.
+
     Examples
     --------
     >>> import jerkocp as jk
@@ -667,8 +737,9 @@ class TimeJerkProblem(WaypointProblem):
         self._settings = deprecated_settings(deprecated, type(self).__name__)
         self.time_weight = as_positive(time_weight, "time_weight")
         self.jerk_weight = as_positive(jerk_weight, "jerk_weight")
-        self._init_waypoints(waypoints, v_start, v_end, a_start, a_end, limits, robot,
-                             subdivisions, initial_times)
+        args = (v_start, v_end, a_start, a_end, limits, robot, subdivisions)
+        if not self._init_merged(waypoints, robot, initial_times, args):
+            self._init_waypoints(waypoints, *args, initial_times)
 
     def _guess_durations(self):
         """Segment durations of the first guess: the limits' needs, scaled to the
