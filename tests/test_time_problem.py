@@ -469,3 +469,18 @@ def test_the_last_refinement_round_bounds_every_interval(monkeypatch):
         max_refinements=1)
     assert sol.refinements == 1
     assert np.all(_velocity_peaks(sol.trajectory) <= lim.max_velocity * (1 + 1e-6))
+
+
+def test_no_refinement_round_bounds_every_interval():
+    """``max_refinements=0``: the one solve bounds every interval's velocity, whatever
+    the first guess (here below 0.9 of the limit; with the nodes alone bounded it came
+    back 13 % over, a SolverError)."""
+    wp = np.array([[0, 0], [1.3698, -1.1560], [1.9109, -1.8326], [2.4550, 1.7515],
+                   [2.1309, 2.3662], [3.2652, 2.8612], [3.1176, 0.8640], [1.0815, 0.1084],
+                   [0.4471, 0.2143]])
+    lim = Limits(max_velocity=3.124, max_acceleration=3.806)
+    sol = jk.time_optimal(wp, limits=lim, subdivisions=2, max_refinements=0)
+    assert sol.refinements == 0
+    assert np.all(_velocity_peaks(sol.trajectory) <= lim.max_velocity * (1 + 1e-6))
+    ref = jk.time_optimal(wp, limits=lim, subdivisions=2)
+    assert sol.duration == pytest.approx(ref.duration, rel=1e-6)

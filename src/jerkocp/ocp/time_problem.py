@@ -483,10 +483,13 @@ class WaypointProblem(Formulation):
         took 3x the time of bounding every interval from the start, which solved them
         all. Where it does not bind (the benchmark's UR5 paths: their guesses stay
         below 0.58 of the velocity limit), the lazy rows keep the NLP small: 0.9 s
-        against 1.4 s through 101 waypoints."""
+        against 1.4 s through 101 waypoints. With ``max_refinements=0`` (no round after
+        the first solve) every interval's hulls are bounded from the start."""
         ref = super().initial_refinement(settings)
         if not ref.hull:
             return ref
+        if settings.max_refinements == 0:  # no round after this solve: bound them all
+            return dataclasses.replace(ref, hull={k: np.arange(self.n - 1) for k in ref.hull})
         ev = Evaluation(self._guess(settings, None))
         hull = dict(ref.hull)
         for kind in self.kinds:
