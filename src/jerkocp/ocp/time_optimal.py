@@ -273,7 +273,10 @@ def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_sta
         it the jerk integral is minimised (a second solve).
     subdivisions : int, optional
         Spline intervals between consecutive waypoints (default 4), whose node positions
-        are free and which share one free duration per segment.
+        are free and which share one free duration per segment. With 1 (every node a
+        waypoint) fixed end accelerations leave only the durations to meet them, a
+        hard nonconvex problem: 1 of 21 random walks solved with the default zero end
+        accelerations (free them with ``None``, or use 2 or more).
     smooth_subdivisions : int, optional
         Spline intervals between consecutive waypoints in the smoothing solve
         (``slack`` > 0), a multiple of ``subdivisions`` (default: ``subdivisions``). The
