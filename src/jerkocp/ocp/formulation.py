@@ -351,9 +351,8 @@ class Formulation:
         little when the solve bounds it), and the intervals whose hulls were exceeded.
         ``last`` (no round after this one): the hulls of every interval, for the kinds
         exceeded. Bounding only the exceeded intervals can chase the peak round after
-        round: with free durations and a velocity limit alone the solver moves it to
-        an interval not yet bounded (5 of 80 random waypoint problems still exceeded
-        their velocity limit by 22-147 % after four rounds)."""
+        round, as free durations move it to an interval not yet bounded (see
+        :meth:`WaypointProblem.initial_refinement`)."""
         idx, fr = ref.samples
         hull = dict(ref.hull)
         added = False
