@@ -478,12 +478,12 @@ class WaypointProblem(Formulation):
         (and the position hulls of none: the rounds add them where exceeded). Where
         the velocity limit binds, bounding only the intervals the check finds exceeded
         chases the peak round after round, as the durations move it to intervals not
-        yet bounded: on 80 random waypoint problems (half of them with the velocity
-        limit binding), 6 still exceeded it by 22-147 % after four rounds, and all 80
-        took 3x the time of bounding every interval from the start, which solved them
-        all. Where it does not bind (the benchmark's UR5 paths: their guesses stay
-        below 0.58 of the velocity limit), the lazy rows keep the NLP small: 0.9 s
-        against 1.4 s through 101 waypoints. With ``max_refinements=0`` (no round after
+        yet bounded: on 80 random waypoint problems (benchmarks/robustness.py), 6
+        still exceeded it by 22-147 % after four rounds, and all 80 took 3x the time of
+        bounding every interval from the start, which solved them all. Where it does
+        not bind (the benchmark's UR5 paths: their guesses stay below 0.58 of the
+        velocity limit), the lazy rows keep the NLP small: 0.9 s against 1.4 s through
+        101 waypoints. With ``max_refinements=0`` (no round after
         the first solve) every interval's hulls are bounded from the start."""
         ref = super().initial_refinement(settings)
         if not ref.hull:
