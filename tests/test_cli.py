@@ -280,6 +280,22 @@ def test_plan_through_waypoints_as_fast_as_the_limits_allow(tmp_path):
     assert fine.jerk_cost.sum() < slow.jerk_cost.sum()
 
 
+def test_waypoint_files_name_their_joints(tmp_path):
+    """`joints:` with waypoints of two joints (the joint count comes from the waypoints'
+    columns: it had been taken as 1 without a vector end state, and the names refused)."""
+    prob = tmp_path / "p.yaml"
+    body = ("waypoints: [[0, 0], [0.5, 0.3], [1.2, -0.2]]\n"
+            "limits: {max_velocity: 1.0, max_acceleration: 5.0, max_jerk: 50.0}\n")
+    prob.write_text(body + "joints: [hip, knee]\n")
+    code, err = main_("plan", prob, "--out", tmp_path / "o.csv")
+    assert code == 0, err
+    back = io.read_csv(tmp_path / "o.csv")
+    assert list(back["joint_names"]) == ["hip", "knee"] and back["q"].shape[1] == 2
+    prob.write_text(body + "joints: [hip, knee, ankle]\n")
+    code, err = main_("plan", prob, "--out", tmp_path / "x.csv")
+    assert code == 2 and "`joints` has 3 names for 2 joints" in err
+
+
 def test_plan_through_waypoints_with_a_time_weight(tmp_path):
     prob = tmp_path / "p.yaml"
     prob.write_text("waypoints: [0, 0.5, 1.2, 1.0]\ntime_weight: 2.0\n"
