@@ -301,6 +301,10 @@ CASES = [
     Case("smooth-subdivisions-with-time-weight", plan(), r"field `smooth_subdivisions` is "
                                                          r"for the smoothing within `slack`",
          prob("waypoints: [0, 1]\ntime_weight: 1\nsmooth_subdivisions: 8\n")),
+    Case("smooth-subdivisions-without-slack", plan(), r"field `smooth_subdivisions` is "
+                                                      r"for the smoothing within `slack`: "
+                                                      r"give `slack` > 0$",
+         prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nsmooth_subdivisions: 8\n")),
     Case("smooth-subdivisions-without-waypoints", plan(),
          r"field `smooth_subdivisions` needs `waypoints`$",
          prob(FREE + "smooth_subdivisions: 8\n")),

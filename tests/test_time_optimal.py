@@ -120,6 +120,11 @@ def test_smoothing_on_finer_intervals():
     assert prob.smooth_subdivisions == 12
     with pytest.raises(ValueError, match="`smooth_subdivisions` must be a multiple"):
         prob.smooth_subdivisions = 6
+    # without slack there is no smoothing for it to shape
+    with pytest.raises(ValueError, match="`smooth_subdivisions` is for the smoothing"):
+        jk.time_optimal(WP, limits=LIM, smooth_subdivisions=12)
+    with pytest.raises(ValueError, match="give `slack` > 0"):
+        TimeOptimalProblem(WP, limits=LIM).smooth_subdivisions = 8
     # one joint, a repeat, a start time of 2 s
     wp = [0.0, 0.8, 0.8, -0.3]
     lim = Limits(max_velocity=1.0, max_acceleration=3.0, max_jerk=20.0)

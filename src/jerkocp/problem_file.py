@@ -537,6 +537,9 @@ def _waypoints(doc):
         if doc.get("time_weight") is not None:
             raise ProblemError("field `smooth_subdivisions` is for the smoothing within "
                                "`slack`, not for `time_weight`")
+        if not kw.get("slack"):
+            raise ProblemError("field `smooth_subdivisions` is for the smoothing within "
+                               "`slack`: give `slack` > 0")
         from .ocp.time_optimal import TimeOptimalProblem
 
         k = kw.get("subdivisions", TimeOptimalProblem.default_subdivisions)

@@ -85,6 +85,10 @@ class TimeOptimalProblem(WaypointProblem):
         k = self.subdivisions
         if smooth_subdivisions is None:
             return k
+        if self.slack == 0:
+            raise ValueError("`smooth_subdivisions` is for the smoothing within `slack`: "
+                             "give `slack` > 0 (without it the fastest motion comes back on "
+                             "`subdivisions` intervals per segment).")
         ks = as_count(smooth_subdivisions, "smooth_subdivisions", 1)
         if ks % k:
             raise ValueError(f"`smooth_subdivisions` must be a multiple of `subdivisions` "
@@ -279,7 +283,8 @@ def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_sta
         accelerations (free them with ``None``, or use 2 or more).
     smooth_subdivisions : int, optional
         Spline intervals between consecutive waypoints in the smoothing solve
-        (``slack`` > 0), a multiple of ``subdivisions`` (default: ``subdivisions``). The
+        (``slack`` > 0; refused without it), a multiple of ``subdivisions`` (default:
+        ``subdivisions``). The
         fastest motion, each interval split evenly, is its start. More intervals give a
         smoother motion for the same duration at more solve time (through 11-101 UR5
         waypoints, 12 instead of 4: a jerk integral 4-9 % lower in about twice the
