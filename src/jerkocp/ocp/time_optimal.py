@@ -5,16 +5,22 @@ positions are free, the path between waypoints being the planner's to choose, an
 durations are one free duration per segment, shared by its intervals. Four equal
 intervals are enough for the jerk-limited bang-bang profile ``+j, -j, -j, +j`` of a
 rest-to-rest move to be a cubic spline, so one segment reaches the jerk limit's minimum
-time exactly; more intervals buy little and cost solve time. Sharing the duration within
-a segment removes the degeneracy of intervals the optimum would collapse, which makes
-Ipopt converge in a few tens of iterations instead of hundreds (through 51 random
-waypoints: 33 against 182-320, for a duration 1.4 % longer than with every interval
-free). The objective is
-the duration; with ``slack`` > 0 a second solve keeps the duration within ``(1 + slack)``
-of the minimum and minimises the jerk integral there (lexicographic: "1 % slower, much
-smoother"), on ``smooth_subdivisions`` intervals per segment if given: more free nodes
-lower the jerk integral further, and the fastest motion, its intervals split evenly, is
-an exact start that meets every limit.
+time exactly. Where an acceleration or velocity limit binds, the true minimum has
+stretches at that limit which four cubics only approximate: through the benchmark's
+random UR5 walks 8 intervals are 1.3-2.2 % faster than 4 (11 and 21 waypoints), but a
+single rest-to-rest move 0 -> 1 with jerk 4 and acceleration 0.5 takes 4.0 s on 4,
+3.27 s on 8 and 3.02 s on 16 intervals against its true minimum of 2.96 s (with
+velocity 0.5 instead: 4.0, 2.73, 2.72 against 2.71 s). Raise ``subdivisions`` for short
+paths whose acceleration or velocity limits bind; each interval costs solve time.
+Sharing the duration within a segment removes the degeneracy of intervals the optimum
+would collapse, which makes Ipopt converge in a few tens of iterations instead of
+hundreds (through 51 random waypoints: 33 against 182-320, for a duration 1.4 % longer
+than with every interval free). The objective is the duration; with ``slack`` > 0 a
+second solve keeps the duration within ``(1 + slack)`` of the minimum and minimises the
+jerk integral there (lexicographic: "1 % slower, much smoother"), on
+``smooth_subdivisions`` intervals per segment if given: more free nodes lower the jerk
+integral further, and the fastest motion, its intervals split evenly, is an exact start
+that meets every limit.
 """
 
 from __future__ import annotations
@@ -284,12 +290,11 @@ def time_optimal(waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0, a_sta
     smooth_subdivisions : int, optional
         Spline intervals between consecutive waypoints in the smoothing solve
         (``slack`` > 0; refused without it), a multiple of ``subdivisions`` (default:
-        ``subdivisions``). The
-        fastest motion, each interval split evenly, is its start. More intervals give a
-        smoother motion for the same duration at more solve time (through 11-101 UR5
-        waypoints, 12 instead of 4: a jerk integral 4-9 % lower in about twice the
-        time; docs/benchmarks.md). The returned spline has this many intervals per
-        segment.
+        ``subdivisions``). The fastest motion, each interval split evenly, is its
+        start. More intervals give a smoother motion for the same duration at more
+        solve time (through 11-101 UR5 waypoints, 12 instead of 4: a jerk integral
+        4-9 % lower in about twice the time; docs/benchmarks.md). The returned spline
+        has this many intervals per segment.
     **options
         Solve settings (``torque_samples``, ``check_density``, ``max_refinements``,
         ``torque_margin``, ``hull_splits``), then Ipopt options.
