@@ -11,7 +11,7 @@ EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("[0-9][0-9]_*
 
 
 def test_examples_exist():
-    assert [p.name[:2] for p in EXAMPLES] == ["01", "02", "03", "04"]
+    assert [p.name[:2] for p in EXAMPLES] == ["01", "02", "03", "04", "05"]
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
