@@ -484,3 +484,16 @@ def test_no_refinement_round_bounds_every_interval():
     assert np.all(_velocity_peaks(sol.trajectory) <= lim.max_velocity * (1 + 1e-6))
     ref = jk.time_optimal(wp, limits=lim, subdivisions=2)
     assert sol.duration == pytest.approx(ref.duration, rel=1e-6)
+
+
+@pytest.mark.parametrize("start", [[0.0, 1.5, 3.0], [0.0, 1.0, 2.5], [1.0, 2.0, 3.5]])
+def test_a_reasonable_start_solves(start):
+    """Starts from which Ipopt's first step traded the relations for a lower objective
+    and never recovered (SolverError after every barrier strategy); the retry that
+    keeps such steps out solves them, to the optimum from the default start."""
+    wp = [0.2, 0.8, 0.3]
+    ref = TimeJerkProblem(wp, time_weight=1.0).solve()
+    sol = TimeJerkProblem(wp, time_weight=1.0, initial_times=start).solve()
+    assert sol.objective == pytest.approx(ref.objective, rel=1e-9)
+    assert sol.times[0] == start[0]
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)

@@ -84,13 +84,21 @@ RESTO_CAP = 30
 #: restoration phase (a local verdict on a nonconvex problem: free durations between
 #: waypoints): a small first barrier parameter (the start is feasible, so little
 #: centring is needed), Ipopt's default one, Mehrotra's adaptive rule, each with the
-#: restoration phase capped, then uncapped; a strategy already tried is skipped
+#: restoration phase capped, then uncapped; a strategy already tried is skipped. The
+#: second rung also keeps the filter from accepting a first step that leaves the
+#: relations far more violated than it found them (Ipopt's ``theta_max_fact`` 10 instead
+#: of 1e4): on free durations such a step, taken for its lower objective, is where the
+#: solve goes astray (``TimeJerkProblem([0.2, 0.8, 0.3], time_weight=1,
+#: initial_times=[0, 1.5, 3])`` was a SolverError after every other rung; with it, 9
+#: iterations)
 RETRIES = ({"mu_init": 1e-3, "resto.max_iter": RESTO_CAP},
+           {"mu_init": 1e-3, "theta_max_fact": 10.0, "resto.max_iter": RESTO_CAP},
            {"mu_init": 0.1, "resto.max_iter": RESTO_CAP},
            {"mu_strategy": "adaptive", "resto.max_iter": RESTO_CAP},
            {"mu_init": 0.1}, {"mu_init": 1e-3, "mu_strategy": "adaptive"})
 #: Ipopt's defaults of the options the retries vary
-_BARRIER_DEFAULTS = {"mu_init": 0.1, "mu_strategy": "monotone", "resto.max_iter": None}
+_BARRIER_DEFAULTS = {"mu_init": 0.1, "mu_strategy": "monotone", "resto.max_iter": None,
+                     "theta_max_fact": 1e4}
 
 
 #: the problems are solved in scaled units (time by the duration, each joint by its
