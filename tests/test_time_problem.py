@@ -497,3 +497,23 @@ def test_a_reasonable_start_solves(start):
     assert sol.objective == pytest.approx(ref.objective, rel=1e-9)
     assert sol.times[0] == start[0]
     np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)
+
+
+def test_far_starts_are_rescaled_and_never_return_a_false_optimum():
+    """Scaled by the jerk integral of a start 400x too fast, the objective's gradient
+    fell below Ipopt's tolerance anywhere: [0, 0.001, 0.002] stopped at 200.0 where the
+    optimum is 5.88, as a success. The units now come from the library's own guess,
+    and a given start is rescaled to the best uniform speed (its shape kept); a start
+    whose shape is absurd may still fail, with a SolverError that says so."""
+    wp = [0.2, 0.8, 0.3]
+    ref = TimeJerkProblem(wp, time_weight=1.0).solve()
+    for start in ([0.0, 0.001, 0.002], [0.0, 0.01, 0.02], [0.0, 100.0, 200.0]):
+        sol = TimeJerkProblem(wp, time_weight=1.0, initial_times=start).solve()
+        assert sol.objective == pytest.approx(ref.objective, rel=1e-9), start
+    for start in ([0.0, 10.0, 10.001], [0.0, 0.001, 1000.0], [0.0, 0.01, 100.0]):
+        try:
+            sol = TimeJerkProblem(wp, time_weight=1.0, initial_times=start).solve()
+        except jk.SolverError as exc:
+            assert "give other `initial_times` (or none" in str(exc)
+        else:
+            assert sol.objective == pytest.approx(ref.objective, rel=1e-9), start

@@ -237,8 +237,15 @@ def with_hint(problem, spec, exc):
             or (exc.status == "Maximum_Iterations_Exceeded" and "max_iter" in spec.given)):
         return exc  # (the caller's own iteration limit stopped it: nothing to suggest)
     return SolverError("Ipopt did not converge on these free durations (a nonconvex "
-                       f"problem, solved from a guess): give `initial_times`, "
+                       f"problem, solved from a guess): {start_hint(problem)}, "
                        f"{problem._more_freedom()}", status=exc.status, stats=exc.stats)
+
+
+def start_hint(problem):
+    """What to say of the start: give one, or (when the caller gave one) another."""
+    if getattr(problem, "_h0", None) is not None:
+        return "give other `initial_times` (or none: the library's own start)"
+    return "give `initial_times`"
 
 
 def solve_checked(problem, spec, settings, *, method="nlp"):
@@ -289,9 +296,10 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
                        "which on free durations is a local verdict, not a proof that none "
                        "exists")
                 raise SolverError(
-                    f"Ipopt found no solution from any start tried, {why}: give "
-                    "`initial_times`, raise `subdivisions`, free an end acceleration or "
-                    "try other solver options", status=exc.status, stats=exc.stats) from None
+                    f"Ipopt found no solution from any start tried, {why}: "
+                    f"{start_hint(problem)}, raise `subdivisions`, free an end "
+                    "acceleration or try other solver options", status=exc.status,
+                    stats=exc.stats) from None
             spec = spec2
             continue
         x = np.asarray(res["x"]).ravel()

@@ -270,7 +270,7 @@ class WaypointProblem(Formulation):
         if not moves and still and all(a is None or not np.any(a) for a in accs):
             raise ValueError("`waypoints` are all equal and the ends are at rest: there is "
                              "no motion to time (the shortest takes no time).")
-        self._guess_cache = None
+        self._guess_cache = self._start_cache = None
 
     @property
     def default_hull_splits(self):
@@ -718,7 +718,9 @@ class TimeJerkProblem(WaypointProblem):
         waypoint); their inner node positions are free.
     initial_times : array_like, shape (n,), optional
         Strictly increasing waypoint times to start from (and whose first entry is kept);
-        by default a guess from the limits and the price of time.
+        by default a guess from the limits and the price of time. Their durations keep
+        their shape but are scaled to the best uniform speed (``J ~ 1/lambda^5``) and
+        slowed down to the kinematic limits, like the default guess.
 
     Notes
     -----
@@ -746,28 +748,42 @@ class TimeJerkProblem(WaypointProblem):
 
     def _guess_durations(self):
         """Segment durations of the first guess: the limits' needs, scaled to the
-        least of ``k_T T + k_J J`` under a uniform slow-down, then slowed down until the
-        guess meets the kinematic limits."""
-        if self._h0 is not None:
-            return self._h0
-        if self._guess_cache is not None:
-            return self._guess_cache
-        h = self._segment_needs()
-        s = self._through(h)
-        # J ~ 1/lambda^5 under a uniform slow-down by lambda: k_T T lambda + k_J J /
-        # lambda^5 is least at this lambda
-        J = self.jerk_weight * float(np.sum(s.jerk_cost))
+        least of ``k_T T + k_J J`` under a uniform slow-down, balanced, then slowed down
+        until the guess meets the kinematic limits. With ``initial_times``, their
+        durations, scaled and slowed down the same way (their shape kept): from
+        [0, 0.01, 0.02] through [0.2, 0.8, 0.3], 400 times too fast, Ipopt had found
+        no way back (SolverError); scaled, it solves."""
+        if self._h0 is None:
+            return self._balanced_guess()
+        if self._start_cache is None:
+            self._start_cache = self._stretched(self._best_uniform(self._h0))
+        return self._start_cache
+
+    def _best_uniform(self, h):
+        """``h`` scaled by the factor ``lambda`` that minimises ``k_T T + k_J J`` under
+        a uniform change of speed (``J ~ 1/lambda^5``): ``(5 k_J J / (k_T T))^(1/6)``."""
+        J = self.jerk_weight * float(np.sum(self._through(h).jerk_cost))
         T = float(np.sum(h))
-        lam = (5.0 * J / (self.time_weight * T)) ** (1.0 / 6.0) if J > 0 else 1.0
-        h = self._balanced(h * lam, self.time_weight, self.jerk_weight)
-        self._guess_cache = self._stretched(h)
+        return h * ((5.0 * J / (self.time_weight * T)) ** (1.0 / 6.0) if J > 0 else 1.0)
+
+    def _balanced_guess(self):
+        """The library's own first guess (:meth:`_guess_durations` without
+        ``initial_times``), cached."""
+        if self._guess_cache is None:
+            h = self._best_uniform(self._segment_needs())
+            h = self._balanced(h, self.time_weight, self.jerk_weight)
+            self._guess_cache = self._stretched(h)
         return self._guess_cache
 
     def _objective_terms(self):
         return ("time", "jerk")
 
     def _scaling(self, settings):
-        h = self._guess_durations()
+        # the units come from the problem, not from where the caller starts: scaled by
+        # the J of a start far from the optimum (initial_times [0, 0.001, 0.002] through
+        # [0.2, 0.8, 0.3]: J ~ 1e9), the objective's gradient fell below Ipopt's
+        # tolerance anywhere, and it stopped at 200 where the optimum is 5.88
+        h = self._balanced_guess()
         T0 = self._time_unit(float(np.sum(h)))
         c, r = self._base_scaling(T0)
         s = self._through(h)
