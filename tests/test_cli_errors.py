@@ -301,6 +301,10 @@ CASES = [
     Case("smooth-subdivisions-with-time-weight", plan(), r"field `smooth_subdivisions` is "
                                                          r"for the smoothing within `slack`",
          prob("waypoints: [0, 1]\ntime_weight: 1\nsmooth_subdivisions: 8\n")),
+    Case("waypoints-names-and-a-longer-end-vector", plan(),
+         r"`v_start` has 3 joints but `waypoints` has 2\.$",
+         prob("waypoints: [[0, 0], [0.5, 0.3]]\nlimits: {max_velocity: 1}\n"
+              "joints: [hip, knee]\nv_start: [0.1, 0.2, 0.3]\n")),
     Case("smooth-subdivisions-without-slack", plan(), r"field `smooth_subdivisions` is "
                                                       r"for the smoothing within `slack`: "
                                                       r"give `slack` > 0$",

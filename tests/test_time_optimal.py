@@ -125,6 +125,15 @@ def test_smoothing_on_finer_intervals():
         jk.time_optimal(WP, limits=LIM, smooth_subdivisions=12)
     with pytest.raises(ValueError, match="give `slack` > 0"):
         TimeOptimalProblem(WP, limits=LIM).smooth_subdivisions = 8
+    # nor can slack be taken away under it; slack is validated when set, too
+    prob = TimeOptimalProblem(WP, limits=LIM, slack=0.05, smooth_subdivisions=8)
+    with pytest.raises(ValueError, match="`slack` 0 leaves no smoothing"):
+        prob.slack = 0.0
+    with pytest.raises(ValueError, match="`slack` must be a finite number >= 0"):
+        prob.slack = -0.5
+    prob.smooth_subdivisions = None
+    prob.slack = 0.0
+    assert prob.solve().duration == pytest.approx(fastest.duration, rel=1e-9)
     # one joint, a repeat, a start time of 2 s
     wp = [0.0, 0.8, 0.8, -0.3]
     lim = Limits(max_velocity=1.0, max_acceleration=3.0, max_jerk=20.0)

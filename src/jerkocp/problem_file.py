@@ -481,9 +481,9 @@ def _n_dof(kw, robot):
         return int(robot.nq)
     sizes = [np.size(kw[k]) for k in ("q_start", "q_end", "v_start", "v_end", "a_start",
                                       "a_end") if kw.get(k) is not None and np.ndim(kw[k])]
-    if kw.get("waypoints") is not None:  # rows: waypoints, columns: joints
-        wp = np.asarray(kw["waypoints"])
-        sizes.append(wp.shape[1] if wp.ndim == 2 else 1)
+    if kw.get("waypoints") is not None:  # rows: waypoints, columns: joints (an end
+        wp = np.asarray(kw["waypoints"])  # vector of another size is the API's to name)
+        return wp.shape[1] if wp.ndim == 2 else 1
     return max(sizes, default=1)
 
 

@@ -53,10 +53,8 @@ class TimeOptimalProblem(WaypointProblem):
                  a_start=0.0, a_end=0.0, slack=0.0, subdivisions=None, initial_times=None,
                  smooth_subdivisions=None):
         self._settings = SolveSettings()
-        sl = as_array(slack, "slack")
-        if sl.ndim or not np.isfinite(sl) or sl < 0:
-            raise ValueError(f"`slack` must be a finite number >= 0, got {slack!r}.")
-        self.slack = float(sl)
+        self._smooth_subdivisions = None
+        self.slack = slack
         if limits is None:
             raise TypeError("`limits` is required: the shortest motion needs limits.")
         args = (v_start, v_end, a_start, a_end, limits, robot, subdivisions)
@@ -73,6 +71,23 @@ class TimeOptimalProblem(WaypointProblem):
         self._cap = None
         self._start = None
         self._F0 = None
+
+    @property
+    def slack(self):
+        """The fraction by which the duration may exceed the minimum (0: the fastest
+        motion); setting it validates it as the constructor does."""
+        return self._slack
+
+    @slack.setter
+    def slack(self, value):
+        sl = as_array(value, "slack")
+        if sl.ndim or not np.isfinite(sl) or sl < 0:
+            raise ValueError(f"`slack` must be a finite number >= 0, got {value!r}.")
+        ks = self._smooth_subdivisions
+        if sl == 0 and ks is not None and ks != self.subdivisions:
+            raise ValueError("`slack` 0 leaves no smoothing for `smooth_subdivisions` "
+                             f"({self._smooth_subdivisions}): set that to None first.")
+        self._slack = float(sl)
 
     @property
     def smooth_subdivisions(self):
