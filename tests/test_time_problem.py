@@ -517,3 +517,23 @@ def test_far_starts_are_rescaled_and_never_return_a_false_optimum():
             assert "give other `initial_times` (or none" in str(exc)
         else:
             assert sol.objective == pytest.approx(ref.objective, rel=1e-9), start
+
+
+def test_no_acceptable_stop_far_from_the_optimum():
+    """From this start (segments of 277, 46, 0.004, 0.04 and 305 s) Ipopt's
+    "acceptable" stop returned Solved_To_Acceptable_Level at an objective of 9.5e5,
+    where the optimum is 6.56: a success. The waypoint problems run without that stop:
+    a solution is the optimum the default start finds, or a SolverError."""
+    rng = np.random.default_rng(6)  # a helper's random case: six waypoints, two joints
+    m, n, tw = int(rng.integers(1, 4)), int(rng.integers(3, 9)), 10 ** rng.uniform(-2, 3)
+    wp = np.cumsum(rng.uniform(-1, 1, (n, m)), axis=0)
+    assert wp.shape == (6, 2) and tw == pytest.approx(0.52042044)
+    ref = TimeJerkProblem(wp, time_weight=tw).solve()
+    assert ref.objective == pytest.approx(6.5610826, rel=1e-6)  # Nelder-Mead's too
+    start = [0.0, 277.485974, 323.953547, 323.957394, 323.995504, 628.668648]
+    try:
+        sol = TimeJerkProblem(wp, time_weight=tw, initial_times=start).solve()
+    except jk.SolverError:
+        return
+    assert sol.status == "Solve_Succeeded"
+    assert sol.objective == pytest.approx(ref.objective, rel=1e-6)

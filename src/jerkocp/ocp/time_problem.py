@@ -35,7 +35,7 @@ from .formulation import (
     scale_positions,
 )
 from .solve import deprecated_settings, solve_checked, split_settings
-from .solvers import RETRIES, SolverSpec
+from .solvers import FREE_DURATION_OPTIONS, RETRIES, SolverSpec
 from .transcription import FREE
 
 __all__ = ["TimeJerkProblem", "WaypointProblem", "spline_through"]
@@ -811,5 +811,5 @@ class TimeJerkProblem(WaypointProblem):
         # first barrier parameter avoids Ipopt's detours into its restoration phase,
         # which on free durations can end in a false "infeasible" (see solve_checked)
         defaults = dict(RETRIES[0]) if self.feasible_start(settings) else {}
-        spec = SolverSpec("ipopt", options, verbose, defaults)
+        spec = SolverSpec("ipopt", options, verbose, {**FREE_DURATION_OPTIONS, **defaults})
         return solve_checked(self, spec, settings)
