@@ -106,15 +106,15 @@ class TimeOptimalProblem(WaypointProblem):
         k = self.subdivisions
         if smooth_subdivisions is None:
             return k
-        if self.slack == 0:
-            raise ValueError("`smooth_subdivisions` is for the smoothing within `slack`: "
-                             "give `slack` > 0 (without it the fastest motion comes back on "
-                             "`subdivisions` intervals per segment).")
         ks = as_count(smooth_subdivisions, "smooth_subdivisions", 1)
         if ks % k:
             raise ValueError(f"`smooth_subdivisions` must be a multiple of `subdivisions` "
                              f"({k}), got {ks}: the fastest motion, each interval split "
                              "evenly, is where the smoothing solve starts.")
+        if self.slack == 0:
+            raise ValueError("`smooth_subdivisions` is for the smoothing within `slack`: "
+                             "give `slack` > 0 (without it the fastest motion comes back on "
+                             "`subdivisions` intervals per segment).")
         n = (self.waypoints.shape[0] - 1) * ks + 1
         _budget.check(n, self.m, "nlp node",
                       f"{self.waypoints.shape[0]} waypoints with `smooth_subdivisions="
