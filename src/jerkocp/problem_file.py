@@ -479,11 +479,11 @@ def _options(opts, name="solver_options", depth=0):
 def _n_dof(kw, robot):
     if robot is not None:
         return int(robot.nq)
-    sizes = [np.size(kw[k]) for k in ("q_start", "q_end", "v_start", "v_end", "a_start",
-                                      "a_end") if kw.get(k) is not None and np.ndim(kw[k])]
     if kw.get("waypoints") is not None:  # rows: waypoints, columns: joints (an end
         wp = np.asarray(kw["waypoints"])  # vector of another size is the API's to name)
         return wp.shape[1] if wp.ndim == 2 else 1
+    sizes = [np.size(kw[k]) for k in ("q_start", "q_end", "v_start", "v_end", "a_start",
+                                      "a_end") if kw.get(k) is not None and np.ndim(kw[k])]
     return max(sizes, default=1)
 
 

@@ -391,6 +391,10 @@ class Formulation:
                              f"waypoints over-determine the problem: {equal} conditions "
                              f"for {free} free variables; {self._more_freedom()}.")
 
+    def _start_hint(self):
+        """What a failed solve on free durations says of its start."""
+        return "give `initial_times`"
+
     def _more_freedom(self):
         return "add nodes to `times`, or free `a_start` / `a_end`"
 

@@ -18,7 +18,7 @@ from .._validation import as_array, as_count, as_margin
 from ..dynamics import torque_along
 from ..exceptions import InfeasibleError, SolverError
 from .check import RTOL, LimitCheck
-from .solvers import raise_for_status, solver_errors
+from .solvers import FREE_DURATION_OPTIONS, raise_for_status, solver_errors
 from .transcription import FREE
 
 __all__ = ["Solution", "SolveSettings", "solve_checked", "SETTINGS"]
@@ -237,15 +237,8 @@ def with_hint(problem, spec, exc):
             or (exc.status == "Maximum_Iterations_Exceeded" and "max_iter" in spec.given)):
         return exc  # (the caller's own iteration limit stopped it: nothing to suggest)
     return SolverError("Ipopt did not converge on these free durations (a nonconvex "
-                       f"problem, solved from a guess): {start_hint(problem)}, "
+                       f"problem, solved from a guess): {problem._start_hint()}, "
                        f"{problem._more_freedom()}", status=exc.status, stats=exc.stats)
-
-
-def start_hint(problem):
-    """What to say of the start: give one, or (when the caller gave one) another."""
-    if getattr(problem, "_h0", None) is not None:
-        return "give other `initial_times` (or none: the library's own start)"
-    return "give `initial_times`"
 
 
 def solve_checked(problem, spec, settings, *, method="nlp"):
@@ -255,6 +248,8 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
     samples and solve again from the last result. Returns a :class:`Solution`; raises
     the solver's ``InfeasibleError`` / ``SolverError``, or a ``SolverError`` naming the
     exceeded limits."""
+    if problem.timing == FREE:
+        spec = spec.with_defaults(**FREE_DURATION_OPTIONS)
     ref = problem.initial_refinement(settings)
     x0 = None
     elapsed = built_time = 0.0
@@ -297,7 +292,7 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
                        "exists")
                 raise SolverError(
                     f"Ipopt found no solution from any start tried, {why}: "
-                    f"{start_hint(problem)}, raise `subdivisions`, free an end "
+                    f"{problem._start_hint()}, raise `subdivisions`, free an end "
                     "acceleration or try other solver options", status=exc.status,
                     stats=exc.stats) from None
             spec = spec2

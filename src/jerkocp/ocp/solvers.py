@@ -96,12 +96,12 @@ RETRIES = ({"mu_init": 1e-3, "resto.max_iter": RESTO_CAP},
            {"mu_init": 0.1, "resto.max_iter": RESTO_CAP},
            {"mu_strategy": "adaptive", "resto.max_iter": RESTO_CAP},
            {"mu_init": 0.1}, {"mu_init": 1e-3, "mu_strategy": "adaptive"})
-#: Ipopt's options on free durations: no "acceptable" stop. Ipopt stops early when its
-#: tolerances have been nearly met for 15 iterations, which from a bad start on free
-#: durations happened at points 1e4 to 3e9 times the optimum's objective (4 of 70
-#: random initial_times), returned as Solved_To_Acceptable_Level: a success. Without
-#: it such a solve ends in SolverError; the benchmark's paths and the random families
-#: all reach Solve_Succeeded either way
+#: Ipopt's options on free durations (``solve_checked`` adds them): no "acceptable"
+#: stop. Ipopt stops early when its tolerances have been nearly met for 15 iterations,
+#: which from a bad start on free durations happened at points 1e4 to 3e9 times the
+#: optimum's objective (4 of 70 random initial_times), returned as
+#: Solved_To_Acceptable_Level: a success. Without it such a solve ends in SolverError;
+#: the benchmark's paths and the random families reach Solve_Succeeded either way
 FREE_DURATION_OPTIONS = {"acceptable_iter": 0}
 #: Ipopt's defaults of the options the retries vary
 _BARRIER_DEFAULTS = {"mu_init": 0.1, "mu_strategy": "monotone", "resto.max_iter": None,

@@ -36,7 +36,7 @@ from .._spline import ClampedCubicSpline
 from .._validation import as_array, as_count
 from .formulation import Scaling
 from .solve import SolveSettings, solve_checked, split_settings
-from .solvers import FREE_DURATION_OPTIONS, SolverSpec
+from .solvers import SolverSpec
 from .time_problem import WaypointProblem
 
 __all__ = ["TimeOptimalProblem", "time_optimal"]
@@ -253,8 +253,7 @@ class TimeOptimalProblem(WaypointProblem):
             self._settings.replace(warm_start=warm_start, verbose=verbose), dict(options))
         # the barrier parameter follows the progress (Mehrotra's rule): a fixed decrease
         # from 0.1 first slows the whole motion down, then takes it back in many steps
-        spec = SolverSpec("ipopt", options, verbose,
-                          {**FREE_DURATION_OPTIONS, "mu_strategy": "adaptive"})
+        spec = SolverSpec("ipopt", options, verbose, {"mu_strategy": "adaptive"})
         self.precheck()
         self._phase, self._start, self._cap = "time", None, None
         fastest = solve_checked(self, spec, settings)

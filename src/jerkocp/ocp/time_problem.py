@@ -35,7 +35,7 @@ from .formulation import (
     scale_positions,
 )
 from .solve import deprecated_settings, solve_checked, split_settings
-from .solvers import FREE_DURATION_OPTIONS, RETRIES, SolverSpec
+from .solvers import RETRIES, SolverSpec
 from .transcription import FREE
 
 __all__ = ["TimeJerkProblem", "WaypointProblem", "spline_through"]
@@ -270,7 +270,7 @@ class WaypointProblem(Formulation):
         if not moves and still and all(a is None or not np.any(a) for a in accs):
             raise ValueError("`waypoints` are all equal and the ends are at rest: there is "
                              "no motion to time (the shortest takes no time).")
-        self._guess_cache = self._start_cache = None
+        self._guess_cache = self._start_cache = self._guess_spline = None
 
     @property
     def default_hull_splits(self):
@@ -580,7 +580,18 @@ class WaypointProblem(Formulation):
         return scale_positions(self.waypoints, extra)
 
     def _guess(self, settings, sc):
-        return self._through(self._guess_durations())
+        # asked for by feasible_start, initial_refinement and initial_guess alike: one
+        # sparse solve for the durations it was last asked with
+        h = self._guess_durations()
+        key = np.asarray(h).tobytes()
+        if self._guess_spline is None or self._guess_spline[0] != key:
+            self._guess_spline = (key, self._through(h))
+        return self._guess_spline[1]
+
+    def _start_hint(self):
+        if self._h0 is not None:
+            return "give other `initial_times` (or none: the library's own start)"
+        return super()._start_hint()
 
     def _more_freedom(self):
         return "raise `subdivisions`, or free `a_start` / `a_end`"
@@ -811,5 +822,5 @@ class TimeJerkProblem(WaypointProblem):
         # first barrier parameter avoids Ipopt's detours into its restoration phase,
         # which on free durations can end in a false "infeasible" (see solve_checked)
         defaults = dict(RETRIES[0]) if self.feasible_start(settings) else {}
-        spec = SolverSpec("ipopt", options, verbose, {**FREE_DURATION_OPTIONS, **defaults})
+        spec = SolverSpec("ipopt", options, verbose, defaults)
         return solve_checked(self, spec, settings)
