@@ -560,7 +560,7 @@ def limited_problems(draw, max_n=NLP_MAX_N, lo=0.3, hi=3.0):
     position limits around the ends, inside or outside the optimum's overshoot."""
     t, bd = draw(problems(grid=dict(min_n=3, max_n=max_n), max_dof=NLP_MAX_DOF))
     ref = reference(t, bd)
-    fac = {k: draw(factors(lo, hi, bd.m), label=k) for k in ORDER}
+    fac = {k: draw(factors(lo, hi, bd.m)) for k in ORDER}
     position = None
     if draw(st.booleans()):
         pk = true_peaks(ref)
@@ -568,8 +568,9 @@ def limited_problems(draw, max_n=NLP_MAX_N, lo=0.3, hi=3.0):
         ends_lo = np.minimum(a["q_start"], a["q_end"])
         ends_hi = np.maximum(a["q_start"], a["q_end"])
         floor = 1e-3 * bd.scale()
-        f_lo, f_hi = (np.asarray(draw(factors(lo, hi, bd.m, none_ok=False, inf_ok=False),
-                                      label=k)) for k in ("room below", "room above"))
+        # the room below the lower end and above the upper one
+        f_lo, f_hi = (np.asarray(draw(factors(lo, hi, bd.m, none_ok=False, inf_ok=False)))
+                      for _ in range(2))
         position = dict(
             min_position=ends_lo - f_lo * np.maximum(ends_lo - pk["min_position"], floor),
             max_position=ends_hi + f_hi * np.maximum(pk["max_position"] - ends_hi, floor))
@@ -636,9 +637,9 @@ def active_limit_problems(draw):
     peak on every joint), and a time scale ``c``."""
     t, bd = draw(problems(grid=NLP_GRID, max_dof=NLP_MAX_DOF))
     kind = draw(st.sampled_from(sorted(ORDER)))
-    f = draw(factors(0.5, 0.95, bd.m, none_ok=False, inf_ok=False), label=kind)
+    f = draw(factors(0.5, 0.95, bd.m, none_ok=False, inf_ok=False))
     lim = limits_from(reference(t, bd), bd, {kind: f})
-    return t, bd, lim, draw(time_scales(), label="c")
+    return t, bd, lim, draw(time_scales())
 
 
 def _scaled_limits(lim, c):
