@@ -101,8 +101,11 @@ RETRIES = ({"mu_init": 1e-3, "resto.max_iter": RESTO_CAP},
 #: which from a bad start on free durations happened at points 1e4 to 3e9 times the
 #: optimum's objective (4 of 70 random initial_times), returned as
 #: Solved_To_Acceptable_Level: a success. Without it such a solve ends in SolverError;
-#: the benchmark's paths and the random families reach Solve_Succeeded either way
-FREE_DURATION_OPTIONS = {"acceptable_iter": 0}
+#: the benchmark's paths and the random families reach Solve_Succeeded either way.
+#: No forced iterative refinement of each step (Ipopt still refines a step whose
+#: residual is too large): one back-solve per step instead of two, 10-20 % of the
+#: solve time through 101 waypoints, the same optima in as many iterations or fewer
+FREE_DURATION_OPTIONS = {"acceptable_iter": 0, "min_refinement_steps": 0}
 #: Ipopt's defaults of the options the retries vary
 _BARRIER_DEFAULTS = {"mu_init": 0.1, "mu_strategy": "monotone", "resto.max_iter": None,
                      "theta_max_fact": 1e4}

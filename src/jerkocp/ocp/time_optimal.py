@@ -251,9 +251,11 @@ class TimeOptimalProblem(WaypointProblem):
         :func:`time_optimal`."""
         settings, options = split_settings(
             self._settings.replace(warm_start=warm_start, verbose=verbose), dict(options))
-        # the barrier parameter follows the progress (Mehrotra's rule): a fixed decrease
-        # from 0.1 first slows the whole motion down, then takes it back in many steps
-        spec = SolverSpec("ipopt", options, verbose, {"mu_strategy": "adaptive"})
+        # a monotone barrier from 1e-3: from Ipopt's 0.1 it first slows the whole motion
+        # down, then takes it back in many steps; Mehrotra's adaptive rule avoids that
+        # too, but its probing solves cost more than they save (through the benchmark's
+        # 101 UR5 waypoints 0.41 s against 0.61 s, 29 iterations against 32)
+        spec = SolverSpec("ipopt", options, verbose, {"mu_init": 1e-3})
         self.precheck()
         self._phase, self._start, self._cap = "time", None, None
         fastest = solve_checked(self, spec, settings)
