@@ -163,11 +163,14 @@ def run_planner(solve, case, repeat, keep_profile=False):
 # ------------------------------------------------------------------------- TOPP-RA
 
 
-def toppra_solve(case, gridpoints):
+def toppra_solve(case, gridpoints=None):
     """TOPP-RA through the waypoints: ``SplineInterpolator`` (scipy CubicSpline,
     not-a-knot) on the cumulative chord length (the path parameter toppra's examples
     ask for), joint velocity and acceleration constraints (default collocation),
-    ``gridpoints`` uniform in the path parameter, ``ParametrizeConstAccel``."""
+    ``ParametrizeConstAccel``; ``gridpoints`` uniform in the path parameter, or
+    ``None``: toppra's own choice, as its examples call it (``propose_gridpoints``:
+    segments halved until each is at most 0.05 long in the path parameter and its
+    estimated interpolation error ``0.5 |p''| ds^2`` is below 1e-3)."""
     import toppra as ta
     import toppra.algorithm as algo
     import toppra.constraint as constraint
@@ -178,8 +181,8 @@ def toppra_solve(case, gridpoints):
     v, a = case["vmax"], case["amax"]
     cons = [constraint.JointVelocityConstraint(np.c_[-v, v]),
             constraint.JointAccelerationConstraint(np.c_[-a, a])]
-    inst = algo.TOPPRA(cons, path, gridpoints=np.linspace(0.0, ss[-1], gridpoints),
-                       parametrizer="ParametrizeConstAccel")
+    grid = None if gridpoints is None else np.linspace(0.0, ss[-1], gridpoints)
+    inst = algo.TOPPRA(cons, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
     traj = inst.compute_trajectory()
     if traj is None:
         raise RuntimeError(f"TOPP-RA: no parametrization ({inst.problem_data.return_code})")
@@ -188,7 +191,8 @@ def toppra_solve(case, gridpoints):
         t = np.clip(t, 0.0, traj.duration)
         return traj(t), traj(t, 1), traj(t, 2)
 
-    return Plan(traj.duration, evaluate)
+    note = f"{len(inst.problem_data.gridpoints)} gridpoints" if gridpoints is None else ""
+    return Plan(traj.duration, evaluate, note)
 
 
 # ---------------------------------------------------------------------------- COPP
@@ -353,7 +357,7 @@ def jerkocp_rows(case, repeat=REPEAT, keep_profile=False, peers=None):
 
 def planners(quick=False):
     """(name, solve(case)) of every peer; quick: N = 200 only."""
-    out = []
+    out = [("TOPP-RA, its default gridpoints", toppra_solve)]
     for n in (200,) if quick else (1000, 200):
         if n == 1000 or quick:
             out.append((f"TOPP-RA, {n + 1} gridpoints",
@@ -439,8 +443,11 @@ def markdown(res, figdir=None) -> str:
            "asked for the fastest motion through the waypoints its own way. TOPP-RA "
            "(`toppra`): `SplineInterpolator` (cubic, not-a-knot) on the cumulative "
            "chord length, `JointVelocityConstraint` + `JointAccelerationConstraint`, "
-           "`ParametrizeConstAccel`, N+1 gridpoints uniform in the path parameter; no "
-           "jerk limit. COPP (`copp-py`): its quintic spline through the waypoints on a "
+           "`ParametrizeConstAccel`; no jerk limit; the gridpoints its own choice, as "
+           "toppra's examples call it (`propose_gridpoints`: segments halved until each "
+           "is at most 0.05 long in the path parameter and its estimated interpolation "
+           "error below 1e-3; the reference of the ratios), or N+1 uniform in the path "
+           "parameter. COPP (`copp-py`): its quintic spline through the waypoints on a "
            "uniform parameter, N+1 uniform stations; TOPP2-RA (velocity and "
            "acceleration), TOPP3 (also jerk; Clarabel as LP or SOCP) seeded by "
            f"TOPP2-RA and linearised {COPP_ROUNDS} times. So the geometric paths differ "
@@ -450,8 +457,8 @@ def markdown(res, figdir=None) -> str:
            "solve; the peers imported beforehand). "
            f"Time: median of {res['repeat']} more runs of the whole call a user makes "
            "(path, constraints, solve, up to a trajectory object or s-t map; not the "
-           "sampling), ratio to TOPP-RA; jerkocp reuses its built NLP for a path of the "
-           "same length. All metrics from samples every "
+           "sampling), ratio to TOPP-RA with its default gridpoints; jerkocp reuses its "
+           "built NLP for a path of the same length. All metrics from samples every "
            f"{DT * 1e3:g} ms (COPP: its own s(t) inverse map at those times, speeds "
            "from its profile, velocities and accelerations by the chain rule through "
            "the path), with the robot at rest one sample before and after: jerk by "
