@@ -66,24 +66,34 @@ class PolyRows:
         self.n_w, self.n_rows = int(n_w), int(n_rows)
         self.row, self.coef = row, coef
         self.dvar, self.power, self.y = dvar, power, y
-        self._has_d = power > 0
-        self._has_y = y >= 0
-        two = power >= 2
+        has_d, has_y = power > 0, y >= 0
+        hy, two = has_d & has_y, power >= 2
         # the Jacobian's entries: d/dy of the terms with a variable, d/dd of the terms
         # with a duration factor
-        self.jac_rows = np.concatenate([row[self._has_y], row[self._has_d]])
-        self.jac_cols = np.concatenate([y[self._has_y], dvar[self._has_d]])
+        self.jac_rows = np.concatenate([row[has_y], row[has_d]])
+        self.jac_cols = np.concatenate([y[has_y], dvar[has_d]])
         # the Hessian's entries (each unordered pair once): (d, y) and (d, d)
-        hy = self._has_d & self._has_y
-        self._hy, self._two = hy, two
         self.hess_rows = np.concatenate([dvar[hy], dvar[two]])
         self.hess_cols = np.concatenate([y[hy], dvar[two]])
-        # powers of the durations by table lookup (an integer power per term is slow):
-        # the durations in use, and each term's position among them (past the end: no
-        # duration, whose table column is ones)
+        # powers of the durations by lookup in a flat table of d^0..d^4 of the durations
+        # in use (an integer power per term is slow; a column past them holds ones, for
+        # the terms without a duration), and a variable's value by lookup in w with a
+        # one appended (for the terms without a variable): per term its slot in each,
+        # split by what each derivative needs, the powers' factors folded into the
+        # coefficients
         self._dvars = np.unique(dvar[dvar >= 0])
-        self._dpos = np.where(dvar >= 0, np.searchsorted(self._dvars, dvar), self._dvars.size)
-        self._cache = (None, None)
+        nd = self._dvars.size + 1
+        at = np.where(dvar >= 0, np.searchsorted(self._dvars, dvar), nd - 1)
+        yy = np.where(has_y, y, self.n_w)
+
+        def slot(q):
+            return np.maximum(power - q, 0) * nd + at
+
+        self._val = (slot(0), yy, coef)
+        self._jac_y = (slot(0)[has_y], coef[has_y])
+        self._jac_d = (slot(1)[has_d], yy[has_d], (coef * power)[has_d])
+        self._hess_y = (slot(1)[hy], row[hy], (coef * power)[hy])
+        self._hess_d = (slot(2)[two], yy[two], row[two], (coef * power * (power - 1))[two])
 
     # -- construction from a transcription ---------------------------------------------
     @classmethod
@@ -151,41 +161,34 @@ class PolyRows:
                     terms.add(row, c * factor / K**wpow, dix[k], p + wpow, idx[var][j, k])
 
     # -- evaluation -------------------------------------------------------------------
-    def _parts(self, w):
-        """``(d^p, p d^(p-1), p (p-1) d^(p-2), y)`` per term at ``w`` (kept for the
-        last ``w``)."""
-        key, parts = self._cache
-        if key is not None and key.shape == w.shape and np.array_equal(key, w):
-            return parts
+    def _tables(self, w):
+        """The flat table of the durations' powers and ``w`` with a one appended."""
         d = np.append(w[self._dvars], 1.0)
-        table = np.vstack([np.ones_like(d), d, d * d, d**3, d**4])
-        p, at = self.power, self._dpos
-        d0 = table[p, at]
-        d1 = p * table[np.maximum(p - 1, 0), at]
-        d2 = p * (p - 1) * table[np.maximum(p - 2, 0), at]
-        yval = np.where(self._has_y, w[self.y], 1.0)
-        parts = (d0, d1, d2, yval)
-        self._cache = (w.copy(), parts)
-        return parts
+        d2 = d * d
+        return np.concatenate([np.ones_like(d), d, d2, d2 * d, d2 * d2]), np.append(w, 1.0)
 
     def values(self, w):
         """``g(w)`` (n_rows,)."""
-        d0, _, _, yval = self._parts(w)
-        return np.bincount(self.row, self.coef * d0 * yval, minlength=self.n_rows)
+        table, wy = self._tables(w)
+        at, yy, coef = self._val
+        return np.bincount(self.row, coef * table.take(at) * wy.take(yy),
+                           minlength=self.n_rows)
 
     def jacobian_values(self, w):
         """The values at ``(jac_rows, jac_cols)`` (duplicates are summed)."""
-        d0, d1, _, yval = self._parts(w)
-        hy, hd = self._has_y, self._has_d
-        return np.concatenate([self.coef[hy] * d0[hy], self.coef[hd] * d1[hd] * yval[hd]])
+        table, wy = self._tables(w)
+        at, coef = self._jac_y
+        at_d, yy, coef_d = self._jac_d
+        return np.concatenate([coef * table.take(at), coef_d * table.take(at_d) * wy.take(yy)])
 
     def hessian_values(self, w, lam):
         """The values of ``sum_r lam_r grad^2 g_r`` at ``(hess_rows, hess_cols)``
         (each off-diagonal pair once; duplicates are summed)."""
-        _, d1, d2, yval = self._parts(w)
-        lc = lam[self.row] * self.coef
-        hy, two = self._hy, self._two
-        return np.concatenate([lc[hy] * d1[hy], lc[two] * d2[two] * yval[two]])
+        table, wy = self._tables(w)
+        at, row, coef = self._hess_y
+        at_d, yy, row_d, coef_d = self._hess_d
+        return np.concatenate([lam.take(row) * coef * table.take(at),
+                               lam.take(row_d) * coef_d * table.take(at_d) * wy.take(yy)])
 
 
 class WaypointObjective:
