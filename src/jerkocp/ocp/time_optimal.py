@@ -254,7 +254,7 @@ class TimeOptimalProblem(WaypointProblem):
         # a monotone barrier from 1e-3: from Ipopt's 0.1 it first slows the whole motion
         # down, then takes it back in many steps; Mehrotra's adaptive rule avoids that
         # too, but its probing solves cost more than they save (through the benchmark's
-        # 101 UR5 waypoints 0.41 s against 0.61 s, 29 iterations against 32)
+        # 101 UR5 waypoints 29 iterations against 32, in two thirds of the time)
         spec = SolverSpec("ipopt", options, verbose, {"mu_init": 1e-3})
         self.precheck()
         self._phase, self._start, self._cap = "time", None, None
