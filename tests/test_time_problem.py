@@ -519,6 +519,30 @@ def test_far_starts_are_rescaled_and_never_return_a_false_optimum():
             assert sol.objective == pytest.approx(ref.objective, rel=1e-9), start
 
 
+def test_acceptable_fallback_is_not_a_success(monkeypatch):
+    """With the acceptable stop off, Ipopt reports Solved_To_Acceptable_Level only after
+    failing past an "acceptable" point; on free durations that is a SolverError with
+    the waypoint problems' hint, even where the point would pass the check. A caller
+    who sets ``acceptable_iter`` asked for such stops and gets them."""
+    from jerkocp.ocp import solve as solve_mod
+
+    real = solve_mod.raise_for_status
+
+    def acceptable(spec, stats):
+        real(spec, stats)
+        return "Solved_To_Acceptable_Level"
+
+    monkeypatch.setattr(solve_mod, "raise_for_status", acceptable)
+    wp = [[0.0, 0.0], [0.5, 0.3], [1.2, -0.2]]
+    lim = jk.Limits(max_velocity=1.0, max_acceleration=2.0, max_jerk=10.0)
+    for solve in (lambda **o: jk.time_optimal(wp, limits=lim, **o),
+                  lambda **o: TimeJerkProblem(wp, time_weight=1.0, limits=lim).solve(**o)):
+        with pytest.raises(jk.SolverError, match="nonconvex") as err:
+            solve()
+        assert err.value.status == "Solved_To_Acceptable_Level"
+        assert solve(acceptable_iter=15).status == "Solved_To_Acceptable_Level"
+
+
 def test_no_acceptable_stop_far_from_the_optimum():
     """From this start (segments of 277, 46, 0.004, 0.04 and 305 s) Ipopt's
     "acceptable" stop returned Solved_To_Acceptable_Level at an objective of 9.5e5,

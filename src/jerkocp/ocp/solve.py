@@ -227,7 +227,7 @@ def violation_error(check, bad, rounds, status, stats):
 #: Ipopt's stops that on free durations (a nonconvex problem) the start can cause
 NONCONVEX_STOPS = {"Maximum_Iterations_Exceeded", "Restoration_Failed",
                    "Error_In_Step_Computation", "Search_Direction_Becomes_Too_Small",
-                   "Diverging_Iterates"}
+                   "Diverging_Iterates", "Solved_To_Acceptable_Level"}
 
 
 def with_hint(problem, spec, exc):
@@ -275,6 +275,12 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
             raise KeyboardInterrupt
         try:
             status = raise_for_status(spec, stats)
+            if (status == "Solved_To_Acceptable_Level" and problem.timing == FREE
+                    and "acceptable_iter" not in spec.given):
+                # with the acceptable stop off (FREE_DURATION_OPTIONS) Ipopt reports this
+                # only when it failed after passing an "acceptable" point, which on free
+                # durations can be far from any optimum: not a success
+                raise SolverError("Ipopt did not converge", status=status, stats=stats)
         except (InfeasibleError, SolverError) as exc:
             if isinstance(exc, SolverError) and not spec.capped_restoration:
                 raise with_hint(problem, spec, exc) from None
