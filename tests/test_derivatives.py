@@ -51,9 +51,7 @@ def test_rows_and_jacobian_equal_casadi(phase, splits, problem):
     tr, _, _ = transcription(phase, splits, problem)
     rows = PolyRows.from_transcription(tr)
     kinds = {b.kind + "/" + b.tag for b in tr.blocks}
-    # time_optimal's intervals of a segment share one duration variable: no tie rows
-    assert tr.inner > 1 and tr.tied == (problem == "time")
-    want = {"velocity/hull", "position/hull"}
+    want = {"velocity/hull", "position/hull"} | ({"tie/durations"} if problem == "time" else set())
     want |= {"duration/cap"} if phase == "jerk" else set()
     assert want <= kinds
     g = tr.g()
@@ -96,88 +94,6 @@ def test_callbacks_equal_casadi_derivatives(phase, splits, problem):
         # the patterns hold every structural nonzero of CasADi's
         assert ca.DM(J1).sparsity().is_subset(ca.jacobian_sparsity(g, tr.w))
         assert ca.jacobian_sparsity(g, tr.w).is_subset(ca.DM(J1).sparsity())
-
-
-@pytest.mark.parametrize("tied", [False, True])
-def test_hidden_positions_are_the_full_layouts_rows(tied):
-    """The layout without the positions inside each segment (and with one duration per
-    segment): at the same spline, packed into both, its rows are the full layout's
-    rows less the position relations that hold by construction and the ties, and the
-    positions it integrates are the spline's."""
-    from jerkocp.ocp.transcription import FREE, Transcription
-
-    rng = np.random.default_rng(7)
-    n, m, K = 13, 2, 3
-    full = Transcription(n, m, FREE, None, 2)
-    small = Transcription(n, m, FREE, None, 2, inner=K, tied=tied)
-    for tr in (full, small):
-        tr.add_block("position", "hull", tr.hull_points(0), 0,
-                     intervals=np.arange(n - 1), hull_order=0)
-        tr.add_block("velocity", "hull", tr.hull_points(1), 1,
-                     intervals=np.arange(n - 1), hull_order=1)
-    assert small.n_w == full.n_w - m * (n - 1) // K * (K - 1) - (
-        (n - 1) // K * (K - 1) if tied else 0)
-    # a spline: states integrated interval by interval from random jerks and durations
-    d = rng.uniform(0.3, 1.2, (n - 1) // K).repeat(K) if tied else rng.uniform(0.3, 1.2, n - 1)
-    u = rng.normal(size=(n - 1, m))
-    q, v, a = (np.zeros((n, m)) for _ in range(3))
-    q[0], v[0], a[0] = rng.normal(size=(3, m))
-    for k in range(n - 1):
-        h = d[k]
-        q[k + 1] = q[k] + h * (v[k] + h * (a[k] / 2 + h * u[k] / 6))
-        v[k + 1] = v[k] + h * (a[k] + h * u[k] / 2)
-        a[k + 1] = a[k] + h * u[k]
-    wf, ws = full.pack(q, v, a, u, d), small.pack(q, v, a, u, d)
-    np.testing.assert_allclose(small.unpack(ws)[0], q, rtol=0, atol=1e-12)
-    p = rng.uniform(0.5, 2.0, full.p.numel())
-    gf = np.asarray(ca.Function("f", [full.w, full.p], [full.g()])(wf, p)).ravel()
-    gs = np.asarray(ca.Function("s", [small.w, small.p], [small.g()])(ws, p)).ravel()
-    nrel = 3 * m * (n - 1)
-    np.testing.assert_allclose(gf[:nrel], 0.0, atol=1e-12)
-    np.testing.assert_allclose(gs[:small.n_relations], 0.0, atol=1e-12)
-    assert small.n_relations == nrel - m * (n - 1) // K * (K - 1)
-    # the hull rows: the same, and the small layout's position hull adds each interval's
-    # start (the hidden positions have no variable bounds)
-    hull_f, hull_s = gf[nrel:], gs[small.n_relations:]
-    npos = m * (n - 1)
-    np.testing.assert_allclose(hull_s[:npos], q[:-1].ravel(), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(hull_s[npos:], hull_f, rtol=0, atol=1e-12)
-    # and the numpy rows of the small layout equal CasADi's at a random point
-    rows = PolyRows.from_transcription(small)
-    w = rng.normal(size=small.n_w)
-    w[small.index("d")] = rng.uniform(0.2, 1.5, n - 1) if not tied else w[small.index("d")] ** 2
-    G = ca.Function("G", [small.w, small.p], [small.g(), ca.jacobian(small.g(), small.w)])
-    gv, Jv = (np.asarray(ca.DM(x)) for x in G(w, p))
-    np.testing.assert_allclose(rows.values(w), gv.ravel(), rtol=0, atol=1e-12)
-    J = sp.coo_matrix((rows.jacobian_values(w), (rows.jac_rows, rows.jac_cols)),
-                      shape=Jv.shape).toarray()
-    np.testing.assert_allclose(J, Jv, rtol=0, atol=1e-12)
-
-
-def test_hidden_positions_solve_as_the_full_layout(monkeypatch):
-    """time_optimal and TimeJerkProblem on the small layout (positions inside segments
-    integrated, time_optimal's durations one per segment) reach the optimum of the full
-    layout: the same duration and objective to 1e-6, every waypoint passed."""
-    from jerkocp.ocp.time_problem import WaypointProblem
-
-    rng = np.random.default_rng(4)
-    wp = np.cumsum(rng.normal(scale=0.5, size=(6, 3)), axis=0)
-    lim = jk.Limits(max_velocity=1.2, max_acceleration=3.0, max_jerk=20.0,
-                    min_position=wp.min() - 0.3, max_position=wp.max() + 0.3)
-
-    def solve():
-        return (jk.time_optimal(wp, limits=lim, a_end=None),
-                jk.TimeJerkProblem(wp, time_weight=2.0, limits=lim, subdivisions=3).solve())
-
-    small = solve()
-    monkeypatch.setattr(WaypointProblem, "_new_transcription",
-                        formulation.Formulation._new_transcription)
-    formulation.BUILT.clear()
-    ref = solve()
-    for got, want in zip(small, ref, strict=True):
-        assert got.objective == pytest.approx(want.objective, rel=1e-6)
-        assert got.duration == pytest.approx(want.duration, rel=1e-6)
-        np.testing.assert_allclose(got.trajectory(got.waypoint_times), wp, atol=1e-8)
 
 
 def test_unknown_block_keeps_the_graph():

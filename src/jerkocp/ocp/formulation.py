@@ -298,9 +298,7 @@ class Formulation:
     # -- the base transcription, for the user hooks -----------------------------------
     def _base_transcription(self):
         if self._base is None:
-            # the plain layout, every node's state a variable: the one user rows are
-            # written on (and solved with)
-            self._base = Formulation._new_transcription(self, 1)
+            self._base = self._new_transcription(1)
         return self._base
 
     def _new_transcription(self, hull_splits):
@@ -542,8 +540,8 @@ class Formulation:
         for what, nodes in tr.fixed_vars:
             idx = tr.index(what, list(nodes))
             lbx[idx] = ubx[idx] = sc.scale(np.atleast_2d(fixed[what, nodes]), "qva".index(what)).T
-        lbg = [np.zeros(tr.n_relations)]
-        ubg = [np.zeros(tr.n_relations)]
+        lbg = [np.zeros(3 * self.m * (self.n - 1))]
+        ubg = [np.zeros(3 * self.m * (self.n - 1))]
         users = iter(built.user_rows)
         for block in tr.blocks:
             K = block.expr.shape[1]

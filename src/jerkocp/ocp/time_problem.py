@@ -36,7 +36,7 @@ from .formulation import (
 )
 from .solve import deprecated_settings, solve_checked, split_settings
 from .solvers import RETRIES, SolverSpec
-from .transcription import FREE, Transcription
+from .transcription import FREE
 
 __all__ = ["TimeJerkProblem", "WaypointProblem", "spline_through"]
 
@@ -526,19 +526,6 @@ class WaypointProblem(Formulation):
         return out
 
     # ------------------------------------------------------------------ Formulation hooks
-    def _new_transcription(self, hull_splits):
-        # the positions inside each segment are not variables (a smaller NLP) unless a
-        # torque limit or a user's rows need every node's state as a variable
-        k = self.subdivisions
-        if (k > 1 and not self._user_g and not self._user_f
-                and not any(kind.needs_robot for kind in self.kinds)):
-            return Transcription(self.n, self.m, FREE, None, hull_splits, inner=k,
-                                 tied=self._tied)
-        return super()._new_transcription(hull_splits)
-
-    #: whether the intervals of a segment share one duration (``time_optimal``)
-    _tied = False
-
     def _fixed_nodes(self):
         n, k = self.n, self.subdivisions
         out = [("q", tuple(range(0, n, k))), ("v", (0, n - 1))]

@@ -59,17 +59,13 @@ class PositionLimit(LimitKind):
         tr.bound_hull(self.name, 0)
 
     def violating_intervals(self, ev, rtol):
-        """Intervals whose position leaves the limits between their nodes or at their
-        first node (a node whose position is not a variable is bounded by its interval's
-        hull rows)."""
+        """Intervals whose position leaves the limits between their nodes."""
         q = ev.interior_extrema_position()  # (2 (n-1), m): two roots per interval
         span = np.where(np.isfinite(self.hi - self.lo), self.hi - self.lo, 1.0)
-        ni = q.shape[0] // 2
-        nodes = ev.node_values(0)[:ni]
         with np.errstate(invalid="ignore"):
             bad = (q < self.lo - rtol * span) | (q > self.hi + rtol * span)
-            at = (nodes < self.lo - rtol * span) | (nodes > self.hi + rtol * span)
-        return np.flatnonzero((bad[:ni] | bad[ni:] | at).any(axis=1))
+        ni = q.shape[0] // 2
+        return np.flatnonzero((bad[:ni] | bad[ni:]).any(axis=1))
 
     def peaks(self, ev):
         q_all = np.concatenate([ev.node_values(0), ev.interior_extrema_position()], axis=0)
