@@ -356,7 +356,8 @@ def jerkocp_rows(case, repeat=REPEAT, keep_profile=False, peers=None):
 
 
 def planners(quick=False):
-    """(name, solve(case)) of every peer; quick: N = 200 only."""
+    """(name, solve(case)) of every peer: TOPP-RA on its default gridpoints, then on
+    N + 1 uniform ones and COPP on N + 1 stations, N = 1000 and 200 (quick: 200 only)."""
     out = [("TOPP-RA, its default gridpoints", toppra_solve)]
     for n in (200,) if quick else (1000, 200):
         if n == 1000 or quick:

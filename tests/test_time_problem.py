@@ -529,8 +529,8 @@ def test_acceptable_fallback_is_not_a_success(monkeypatch):
     real = solve_mod.raise_for_status
 
     def acceptable(spec, stats):
-        real(spec, stats)
-        return "Solved_To_Acceptable_Level"
+        real(spec, stats)  # converged, then reported as Ipopt's acceptable fallback
+        return real(spec, {**stats, "return_status": "Solved_To_Acceptable_Level"})
 
     monkeypatch.setattr(solve_mod, "raise_for_status", acceptable)
     wp = [[0.0, 0.0], [0.5, 0.3], [1.2, -0.2]]

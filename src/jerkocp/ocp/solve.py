@@ -275,12 +275,6 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
             raise KeyboardInterrupt
         try:
             status = raise_for_status(spec, stats)
-            if (status == "Solved_To_Acceptable_Level" and problem.timing == FREE
-                    and "acceptable_iter" not in spec.given):
-                # with the acceptable stop off (FREE_DURATION_OPTIONS) Ipopt reports this
-                # only when it failed after passing an "acceptable" point, which on free
-                # durations can be far from any optimum: not a success
-                raise SolverError("Ipopt did not converge", status=status, stats=stats)
         except (InfeasibleError, SolverError) as exc:
             if isinstance(exc, SolverError) and not spec.capped_restoration:
                 raise with_hint(problem, spec, exc) from None

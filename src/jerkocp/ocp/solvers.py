@@ -255,11 +255,16 @@ class SolverSpec:
 
 def raise_for_status(spec, stats):
     """The solver's status as a string; raise ``InfeasibleError`` / ``SolverError`` when
-    it did not converge."""
+    it did not converge. With Ipopt's acceptable stop off (``acceptable_iter`` 0, as
+    :data:`FREE_DURATION_OPTIONS` sets it) Solved_To_Acceptable_Level only comes from a
+    failure past an "acceptable" point, which on free durations can be far from any
+    optimum: not a success either."""
     status = stats.get("return_status", "unknown")
     status_s = str(status)
     if spec.nlp:
-        if status_s in _IPOPT_OK:
+        fallback = (status_s == "Solved_To_Acceptable_Level"
+                    and spec.options.get("acceptable_iter") == 0)
+        if status_s in _IPOPT_OK and not fallback:
             return status_s
         if status_s in _IPOPT_INFEASIBLE:
             raise InfeasibleError("the limits admit no trajectory on this grid",
