@@ -51,7 +51,11 @@ def test_rows_and_jacobian_equal_casadi(phase, splits, problem):
     tr, _, _ = transcription(phase, splits, problem)
     rows = PolyRows.from_transcription(tr)
     kinds = {b.kind + "/" + b.tag for b in tr.blocks}
-    want = {"velocity/hull", "position/hull"} | ({"tie/durations"} if problem == "time" else set())
+    # time_optimal's NLP leaves the positions inside segments out of its variables
+    # (bounded by rows) and its intervals of a segment share one duration: no tie rows
+    assert (tr.inner > 1) == tr.tied == (problem == "time")
+    want = {"velocity/hull", "position/hull"}
+    want |= {"position/hidden"} if problem == "time" else set()
     want |= {"duration/cap"} if phase == "jerk" else set()
     assert want <= kinds
     g = tr.g()
@@ -94,6 +98,126 @@ def test_callbacks_equal_casadi_derivatives(phase, splits, problem):
         # the patterns hold every structural nonzero of CasADi's
         assert ca.DM(J1).sparsity().is_subset(ca.jacobian_sparsity(g, tr.w))
         assert ca.jacobian_sparsity(g, tr.w).is_subset(ca.DM(J1).sparsity())
+
+
+@pytest.mark.parametrize("tied", [False, True])
+def test_hidden_positions_are_the_full_layouts_rows(tied):
+    """The layout without the positions inside each segment (and with one duration per
+    segment): at the same spline, packed into both, its rows are the full layout's
+    rows less the position relations that hold by construction and the ties, and the
+    positions it integrates are the spline's."""
+    from jerkocp.ocp.transcription import FREE, Transcription
+
+    rng = np.random.default_rng(7)
+    n, m, K = 13, 2, 3
+    full = Transcription(n, m, FREE, None, 2)
+    small = Transcription(n, m, FREE, None, 2, inner=K, tied=tied)
+    for tr in (full, small):
+        tr.add_block("position", "hull", tr.hull_points(0), 0,
+                     intervals=np.arange(n - 1), hull_order=0)
+        tr.add_block("velocity", "hull", tr.hull_points(1), 1,
+                     intervals=np.arange(n - 1), hull_order=1)
+    assert small.n_w == full.n_w - m * (n - 1) // K * (K - 1) - (
+        (n - 1) // K * (K - 1) if tied else 0)
+    # a spline: states integrated interval by interval from random jerks and durations
+    d = rng.uniform(0.3, 1.2, (n - 1) // K).repeat(K) if tied else rng.uniform(0.3, 1.2, n - 1)
+    u = rng.normal(size=(n - 1, m))
+    q, v, a = (np.zeros((n, m)) for _ in range(3))
+    q[0], v[0], a[0] = rng.normal(size=(3, m))
+    for k in range(n - 1):
+        h = d[k]
+        q[k + 1] = q[k] + h * (v[k] + h * (a[k] / 2 + h * u[k] / 6))
+        v[k + 1] = v[k] + h * (a[k] + h * u[k] / 2)
+        a[k + 1] = a[k] + h * u[k]
+    wf, ws = full.pack(q, v, a, u, d), small.pack(q, v, a, u, d)
+    np.testing.assert_allclose(small.unpack(ws)[0], q, rtol=0, atol=1e-12)
+    p = rng.uniform(0.5, 2.0, full.p.numel())
+    gf = np.asarray(ca.Function("f", [full.w, full.p], [full.g()])(wf, p)).ravel()
+    gs = np.asarray(ca.Function("s", [small.w, small.p], [small.g()])(ws, p)).ravel()
+    nrel = 3 * m * (n - 1)
+    np.testing.assert_allclose(gf[:nrel], 0.0, atol=1e-12)
+    np.testing.assert_allclose(gs[:small.n_relations], 0.0, atol=1e-12)
+    assert small.n_relations == nrel - m * (n - 1) // K * (K - 1)
+    # the hull rows: the same
+    np.testing.assert_allclose(gs[small.n_relations:], gf[nrel:], rtol=0, atol=1e-12)
+    # the exact rows of the hidden positions (what a position limit bounds them by)
+    small.bound_nodes("position", "q", 0)
+    hidden = np.flatnonzero(small.hidden)
+    assert small.blocks[-1].tag == "hidden"
+    np.testing.assert_array_equal(small.blocks[-1].meta["nodes"], hidden)
+    gs = np.asarray(ca.Function("s", [small.w, small.p], [small.g()])(ws, p)).ravel()
+    np.testing.assert_allclose(gs[-m * hidden.size:], q[hidden].ravel(), rtol=0, atol=1e-12)
+    # and the numpy rows of the small layout equal CasADi's at a random point
+    rows = PolyRows.from_transcription(small)
+    w = rng.normal(size=small.n_w)
+    w[small.index("d")] = rng.uniform(0.2, 1.5, n - 1) if not tied else w[small.index("d")] ** 2
+    G = ca.Function("G", [small.w, small.p], [small.g(), ca.jacobian(small.g(), small.w)])
+    gv, Jv = (np.asarray(ca.DM(x)) for x in G(w, p))
+    np.testing.assert_allclose(rows.values(w), gv.ravel(), rtol=0, atol=1e-12)
+    J = sp.coo_matrix((rows.jacobian_values(w), (rows.jac_rows, rows.jac_cols)),
+                      shape=Jv.shape).toarray()
+    np.testing.assert_allclose(J, Jv, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+def test_hidden_positions_solve_as_the_full_layout(monkeypatch, k):
+    """time_optimal on the small layout (positions inside segments integrated and
+    bounded by rows, durations one per segment) reaches the full layout's optimum: the
+    same duration to 1e-8, every waypoint passed, and position limits that bind
+    (2e-3 beyond the waypoints' range) held on a dense sampling."""
+    rng = np.random.default_rng(4)
+    wp = np.cumsum(rng.normal(scale=0.5, size=(6, 3)), axis=0)
+    lim = jk.Limits(max_velocity=1.2, max_acceleration=3.0, max_jerk=20.0,
+                    min_position=wp.min(axis=0) - 2e-3, max_position=wp.max(axis=0) + 2e-3)
+    small = jk.time_optimal(wp, limits=lim, a_end=None, subdivisions=k)
+    monkeypatch.setattr(TimeOptimalProblem, "_hide_positions", False)
+    formulation.BUILT.clear()  # the layout is not part of the cache key: a class setting
+    ref = jk.time_optimal(wp, limits=lim, a_end=None, subdivisions=k)
+    formulation.BUILT.clear()
+    assert small.duration == pytest.approx(ref.duration, rel=1e-8)
+    np.testing.assert_allclose(small.trajectory(small.waypoint_times), wp, atol=1e-8)
+    q = small.trajectory(np.linspace(0.0, small.duration, 20001))
+    span = lim.max_position - lim.min_position
+    assert np.all(q <= lim.max_position + 1e-6 * span)
+    assert np.all(q >= lim.min_position - 1e-6 * span)
+    # and they bind: without them the motion is faster
+    free = jk.time_optimal(wp, limits=jk.Limits(max_velocity=1.2, max_acceleration=3.0,
+                                                 max_jerk=20.0), a_end=None, subdivisions=k)
+    assert free.duration < 0.99 * small.duration
+
+
+def test_hidden_positions_bound_by_exact_rows(monkeypatch):
+    """A hidden position near or over a position limit gets an exact row on its node
+    (not its interval's conservative hull): joint 0 passes 1 twice while joint 1 moves,
+    and without a limit bulges to 1.73 between; with the limit at 1 the same optimum as
+    the full layout, the limit held on a dense sampling."""
+    from jerkocp.ocp.transcription import Transcription
+
+    wp = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 3.0], [0.0, 3.0]])
+    base = {"max_jerk": 8.0, "max_velocity": 1.0}
+    free = jk.time_optimal(wp, limits=jk.Limits(**base))
+    assert free.trajectory(free.trajectory.x)[:, 0].max() > 1.5
+    lim = jk.Limits(**base, min_position=[-0.5, -1.0], max_position=[1.0, 4.0])
+    rows = []
+    add = Transcription.add_block
+
+    def record(self, kind, tag, expr, order, **meta):
+        if tag == "hidden":
+            rows.append(meta["nodes"])
+        return add(self, kind, tag, expr, order, **meta)
+
+    monkeypatch.setattr(Transcription, "add_block", record)
+    formulation.BUILT.clear()
+    sol = jk.time_optimal(wp, limits=lim)
+    assert rows and all(np.all(r % 4) for r in rows)  # rows on hidden nodes only
+    q = sol.trajectory(np.linspace(0.0, sol.duration, 40001))
+    assert q[:, 0].max() <= 1.0 + 1.5e-6
+    monkeypatch.setattr(TimeOptimalProblem, "_hide_positions", False)
+    formulation.BUILT.clear()
+    ref = jk.time_optimal(wp, limits=lim)
+    formulation.BUILT.clear()
+    assert sol.duration == pytest.approx(ref.duration, rel=1e-8)
+    assert sol.duration > 1.05 * free.duration
 
 
 def test_unknown_block_keeps_the_graph():

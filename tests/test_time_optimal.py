@@ -104,8 +104,10 @@ def test_smoothing_on_finer_intervals():
     start = prob._smoothing_problem(fastest)._start
     ts = np.linspace(0.0, fastest.duration, 1001)
     for nu in range(3):
+        # to Ipopt's tolerance (1e-8): the fastest motion's pieces join to it, and the
+        # start is the C2 spline through its nodes
         np.testing.assert_allclose(start(1.05 * ts, nu) * 1.05**nu,
-                                   fastest.trajectory(ts, nu), atol=1e-9)
+                                   fastest.trajectory(ts, nu), atol=1e-8)
     np.testing.assert_allclose(start.jerk_cost * 1.05**5, fastest.jerk_cost, rtol=1e-9)
     assert start.x.size == 3 * 8 + 1
     moving = jk.time_optimal(WP, limits=LIM, v_start=[0.3, 0.0])

@@ -23,7 +23,15 @@ from .constraints import LimitKind, Precheck, registered
 from .limits import Limits
 from .solve import Solution
 from .solvers import BUILT, solver_errors
-from .transcription import FIXED, FREE, SCALED, Transcription, locate, scaled_bounds
+from .transcription import (
+    FIXED,
+    FREE,
+    SCALED,
+    Transcription,
+    hidden_key,
+    locate,
+    scaled_bounds,
+)
 
 __all__ = ["Formulation", "Scaling", "Numbers", "Built", "limits_and_dynamics"]
 
@@ -298,7 +306,9 @@ class Formulation:
     # -- the base transcription, for the user hooks -----------------------------------
     def _base_transcription(self):
         if self._base is None:
-            self._base = self._new_transcription(1)
+            # the plain layout, every node's state a variable: the one user rows are
+            # written on (and solved with)
+            self._base = Formulation._new_transcription(self, 1)
         return self._base
 
     def _new_transcription(self, hull_splits):
@@ -369,16 +379,31 @@ class Formulation:
                 added = True
             elif hull.get(kind.name) is not None:
                 ev = Evaluation(traj)
+                grew = False
                 new = kind.violating_intervals(ev, RTOL)
-                if new is None or np.all(np.isin(new, hull[kind.name])):
+                if new is not None and not np.all(np.isin(new, hull[kind.name])):
+                    if last:
+                        new = np.arange(self.n - 1)
+                    hull[kind.name] = np.union1d(hull[kind.name], new)
+                    grew = True
+                key = hidden_key(kind.name)
+                if key in hull:  # positions that are not variables, bounded by rows
+                    hidden = self._hidden_nodes()
+                    new = np.intersect1d(kind.violating_nodes(ev, RTOL), hidden)
+                    if new.size and not np.all(np.isin(new, hull[key])):
+                        hull[key] = hidden if last else np.union1d(hull[key], new)
+                        grew = True
+                if not grew:
                     return None
-                if last:
-                    new = np.arange(self.n - 1)
-                hull[kind.name] = np.union1d(hull[kind.name], new)
                 added = True
             else:
                 return None
         return Refinement((idx, fr), hull) if added else None
+
+    def _hidden_nodes(self):
+        """The nodes whose positions are not variables of the NLP (see
+        :class:`~jerkocp.ocp.transcription.Transcription`, ``inner``): none here."""
+        return np.zeros(0, dtype=int)
 
     def _refuse_overdetermined(self, tr, user_rows):
         """``ValueError`` before any solver is built when the equality conditions
@@ -540,8 +565,8 @@ class Formulation:
         for what, nodes in tr.fixed_vars:
             idx = tr.index(what, list(nodes))
             lbx[idx] = ubx[idx] = sc.scale(np.atleast_2d(fixed[what, nodes]), "qva".index(what)).T
-        lbg = [np.zeros(3 * self.m * (self.n - 1))]
-        ubg = [np.zeros(3 * self.m * (self.n - 1))]
+        lbg = [np.zeros(tr.n_relations)]
+        ubg = [np.zeros(tr.n_relations)]
         users = iter(built.user_rows)
         for block in tr.blocks:
             K = block.expr.shape[1]

@@ -3,11 +3,14 @@
 Every row of the spline relations, the Bernstein hull bounds, the ties of durations and
 the duration cap (:mod:`~jerkocp.ocp.transcription`) is a sum of terms ``c d^p y``: a
 coefficient, a power ``p <= 4`` of one interval's duration ``d`` and one decision
-variable ``y`` (or the constant 1). The rows, their Jacobian and the Hessian of
-``lambda^T g`` are then a few vectorised numpy operations over the list of terms, with
-no symbolic build (:mod:`~jerkocp.ocp.derivatives` hands them to Ipopt). The objective
-of those problems, ``kt sum_k d_k + sum_jk wn_j u_jk^2 d_k`` (the duration and the
-weighted jerk integrals, eq. (12)), is :class:`WaypointObjective`.
+variable ``y`` (or the constant 1). A position that is not a variable (inside a
+segment, ``Transcription(inner=K)``) is the sum of its segment's first position and the
+steps ``d_l v_l + d_l^2 a_l / 2 + d_l^3 u_l / 6`` up to it: terms of the same form,
+since positions enter every row without a duration factor. The rows, their Jacobian
+and the Hessian of ``lambda^T g`` are then a few vectorised numpy operations over the
+list of terms, with no symbolic build (:mod:`~jerkocp.ocp.derivatives` hands them to
+Ipopt). The objective of those problems, ``kt sum_k d_k + sum_jk wn_j u_jk^2 d_k``
+(the duration and the weighted jerk integrals, eq. (12)), is :class:`WaypointObjective`.
 
 :meth:`PolyRows.from_transcription` returns ``None`` for a block it does not know (a
 user's rows, torque samples): such problems keep the CasADi route.
@@ -106,16 +109,24 @@ class PolyRows:
         idx = {k: tr.index(k) for k in "qvau"}
         dix = tr.index("d")
         terms = _Terms()
+        add = _StateAdder(tr, terms, idx, dix)
         j, k = np.meshgrid(np.arange(m), np.arange(ni), indexing="ij")  # (m, ni)
+        # the relations x_{k+1} - step(x_k, u_k, d_k), rows q, v, a of interval k, as
+        # numbered among the rows kept (-1: a position row that holds by construction)
+        number = np.full(3 * m * ni, -1, dtype=np.int64)
+        kept = tr.relation_rows()
+        number[kept] = np.arange(kept.size)
         base = 3 * m * k + j
-        d = dix[k]
-        # the relations x_{k+1} - step(x_k, u_k, d_k), rows q, v, a of interval k
         for r, which in enumerate("qva"):
-            row = base + r * m
-            terms.add(row, 1.0, -1, 0, idx[which][j, k + 1])
+            row = number[base + r * m]
+            live = row >= 0
+            if not live.any():
+                continue
+            jj, kk, rr = j[live], k[live], row[live]
+            terms.add(rr, 1.0, -1, 0, idx[which][jj, kk + 1])
             for var, c, p in _state_terms(which, 1.0):
-                terms.add(row, -c, d, p, idx[var][j, k])
-        off = 3 * m * ni
+                add(rr, -c, var, jj, kk, dix[kk], p)
+        off = kept.size
         for block in tr.blocks:
             if block.kind == "tie":
                 first = np.asarray(block.meta["first"])
@@ -125,7 +136,12 @@ class PolyRows:
             elif block.kind == "duration" and block.tag == "cap":
                 terms.add(np.full(ni, off), 1.0, dix, 1, -1)
             elif block.tag == "hull" and "intervals" in block.meta:
-                cls._hull_terms(terms, tr, block, off, idx, dix)
+                cls._hull_terms(add, tr, block, off, dix)
+            elif block.tag == "hidden":  # hidden nodes' positions, joint fastest
+                nodes = np.asarray(block.meta["nodes"], dtype=int)
+                jj, kk = np.meshgrid(np.arange(m), nodes, indexing="ij")
+                add(off + np.arange(block.size).reshape(nodes.size, m).T, 1.0, "q", jj, kk,
+                    -1, 0)
             else:
                 return None
             off += block.size
@@ -133,7 +149,7 @@ class PolyRows:
         return cls(tr.n_w, off, row, coef, dvar, power, y)
 
     @staticmethod
-    def _hull_terms(terms, tr, block, off, idx, dix):
+    def _hull_terms(add, tr, block, off, dix):
         """The Bernstein rows of :meth:`Transcription.hull_points`, in its order."""
         m, K = tr.m, tr.hull_splits
         ivs = np.asarray(block.meta["intervals"], dtype=int)
@@ -158,7 +174,8 @@ class PolyRows:
             row = off + (b * nh + i) * m + j
             for which, f, factor, wpow in parts:
                 for var, c, p in _state_terms(which, f):
-                    terms.add(row, c * factor / K**wpow, dix[k], p + wpow, idx[var][j, k])
+                    add(row, c * factor / K**wpow, var, j, k, dix[k], p + wpow)
+
 
     # -- evaluation -------------------------------------------------------------------
     def _tables(self, w):
@@ -189,6 +206,41 @@ class PolyRows:
         at_d, yy, row_d, coef_d = self._hess_d
         return np.concatenate([lam.take(row) * coef * table.take(at),
                                lam.take(row_d) * coef_d * table.take(at_d) * wy.take(yy)])
+
+
+class _StateAdder:
+    """Adds ``coef d^p y`` for a state variable ``y`` of interval ``k`` (joint ``j``) to
+    the terms; a hidden node's position (:class:`Transcription` with ``inner`` > 1) as
+    the sum of its run's first position and the steps up to it, each term ``d_l^p``
+    times one variable, the powers of the step's own duration added to ``p``."""
+
+    def __init__(self, tr, terms, idx, dix):
+        self.tr, self.terms, self.idx, self.dix = tr, terms, idx, dix
+
+    def __call__(self, row, coef, var, j, k, dvar, p):
+        row, j, k = (np.asarray(x) for x in (row, j, k))
+        coef = np.broadcast_to(np.asarray(coef, dtype=float), row.shape)
+        dvar = np.broadcast_to(np.asarray(dvar), row.shape)
+        tr = self.tr
+        if var != "q" or tr.inner == 1:
+            self.terms.add(row, coef, dvar, p, self.idx[var][j, k])
+            return
+        if p:  # every row here has its positions without a duration factor
+            raise RuntimeError("a hidden position times a duration is not a polynomial row")
+        K = tr.inner
+        off = k % K
+        first = k - off
+        self.terms.add(row, coef, dvar, 0, self.idx["q"][j, first])
+        # the steps of intervals first .. k-1 (those before node k in its run)
+        for step in range(1, K):
+            live = off >= step
+            if not live.any():
+                continue
+            rr, jj, cc = row[live], j[live], coef[live]
+            ll = (first + step - 1)[live]
+            dl = self.dix[ll]
+            for sv, sc, sp in (("v", 1.0, 1), ("a", 0.5, 2), ("u", 1.0 / 6, 3)):
+                self.terms.add(rr, cc * sc, dl, sp, self.idx[sv][jj, ll])
 
 
 class WaypointObjective:
@@ -228,7 +280,7 @@ class WaypointObjective:
         kt, wn = self._weights(p)
         u, d = w[self.u], w[self.d]
         g = np.zeros(w.size)
-        g[self.d] = kt + np.sum(wn[:, None] * u**2, axis=0)
+        np.add.at(g, self.d, kt + np.sum(wn[:, None] * u**2, axis=0))
         g[self.u] = 2.0 * wn[:, None] * u * d[None, :]
         return g
 

@@ -48,6 +48,8 @@ class TimeOptimalProblem(WaypointProblem):
     ``waypoints`` holds the waypoints solved through: consecutive equal ones once."""
 
     default_subdivisions = 4
+    _hide_positions = True
+    _tied = True
 
     def __init__(self, waypoints, *, limits, robot=None, v_start=0.0, v_end=0.0,
                  a_start=0.0, a_end=0.0, slack=0.0, subdivisions=None, initial_times=None,

@@ -36,7 +36,7 @@ from .formulation import (
 )
 from .solve import deprecated_settings, solve_checked, split_settings
 from .solvers import RETRIES, SolverSpec
-from .transcription import FREE
+from .transcription import FREE, Transcription, hidden_key
 
 __all__ = ["TimeJerkProblem", "WaypointProblem", "spline_through"]
 
@@ -222,6 +222,12 @@ ENDS_RESTART_SEGMENTS = 30
 
 
 LAZY_NEAR = 0.9  # a first guess this near a lazily bounded limit bounds every interval
+#: the most intervals per segment whose inner positions the NLP leaves out of its
+#: variables (:meth:`WaypointProblem._hidden_layout`): each such position is a sum of
+#: the steps from its segment's first node, and over longer runs Ipopt lost its way
+#: (a helper's fuzz: at 5 intervals per segment, iteration limits where the full
+#: layout took about 400 iterations)
+MAX_HIDDEN_RUN = 4
 
 
 class WaypointProblem(Formulation):
@@ -488,8 +494,12 @@ class WaypointProblem(Formulation):
         ref = super().initial_refinement(settings)
         if not ref.hull:
             return ref
+        hidden = self._hidden_nodes()
         if settings.max_refinements == 0:  # no round after this solve: bound them all
-            return dataclasses.replace(ref, hull={k: np.arange(self.n - 1) for k in ref.hull})
+            hull = {k: np.arange(self.n - 1) for k in ref.hull}
+            hull.update({hidden_key(k.name): hidden for k in self.kinds
+                         if k.name in ref.hull and k.order == 0 and hidden.size})
+            return dataclasses.replace(ref, hull=hull)
         ev = Evaluation(self._guess(settings, None))
         hull = dict(ref.hull)
         for kind in self.kinds:
@@ -497,6 +507,11 @@ class WaypointProblem(Formulation):
                 near = kind.violating_intervals(ev, LAZY_NEAR - 1.0)
                 if near is not None and near.size:
                     hull[kind.name] = np.arange(self.n - 1)
+            elif kind.name in hull and kind.order == 0 and hidden.size:
+                # the hidden positions that start within a tenth of the range of a
+                # limit are bounded from the start, the others once found exceeded
+                near = kind.violating_nodes(ev, LAZY_NEAR - 1.0)
+                hull[hidden_key(kind.name)] = np.intersect1d(near, hidden)
         return dataclasses.replace(ref, hull=hull)
 
     def restart(self, built, numbers, x, chk):
@@ -526,6 +541,33 @@ class WaypointProblem(Formulation):
         return out
 
     # ------------------------------------------------------------------ Formulation hooks
+    def _new_transcription(self, hull_splits):
+        if self._hidden_layout():
+            return Transcription(self.n, self.m, FREE, None, hull_splits,
+                                 inner=self.subdivisions, tied=self._tied)
+        return super()._new_transcription(hull_splits)
+
+    #: whether the positions inside each segment may be left out of the NLP's variables
+    #: (:meth:`_hidden_layout`), and whether the intervals of a segment then share one
+    #: duration variable (``time_optimal``)
+    _hide_positions = False
+    _tied = False
+
+    def _hidden_layout(self):
+        """Whether this problem's NLP leaves the positions inside each segment out of its
+        variables (:class:`~jerkocp.ocp.transcription.Transcription`, ``inner``): for
+        :attr:`_hide_positions` problems on 2 to :data:`MAX_HIDDEN_RUN` intervals per
+        segment, unless a torque limit or a user's rows need every state a variable."""
+        return (self._hide_positions and 2 <= self.subdivisions <= MAX_HIDDEN_RUN
+                and not self._user_g and not self._user_f
+                and not any(kind.needs_robot for kind in self.kinds))
+
+    def _hidden_nodes(self):
+        if not self._hidden_layout():
+            return super()._hidden_nodes()
+        nodes = np.arange(self.n)
+        return nodes[nodes % self.subdivisions != 0]
+
     def _fixed_nodes(self):
         n, k = self.n, self.subdivisions
         out = [("q", tuple(range(0, n, k))), ("v", (0, n - 1))]

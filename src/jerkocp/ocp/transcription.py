@@ -22,6 +22,17 @@ Three ways of feeding it, the same equations:
 - free interval durations: every ``d_k`` a variable (``TimeJerkProblem``,
   ``time_optimal``).
 
+Through waypoints (free timing, ``inner=K`` intervals per segment) the positions of the
+``K - 1`` nodes inside each segment are not variables but the spline's own, integrated
+from the segment's first node, and their relations are dropped (they hold by
+construction); with ``tied`` the segment's intervals share one duration variable instead
+of tie rows. Through 101 six-joint waypoints on four intervals each that is 7288
+variables and 5400 rows instead of 9388 and 7500 (after Ipopt removes the fixed ones),
+the same optimum in the same iterations, 30 % less of Ipopt's time. Those positions
+then have no variable bounds: a position limit bounds them through the hull rows of
+their interval, which the refinement adds where the check finds one exceeded, at a
+node too.
+
 Units are scaled so that the solver's tolerances mean the same at every scale: time by
 ``T0`` (the grid's span, or the first guess of the duration), joint ``j``'s positions
 as ``(q - c_j) / r_j``. The clock of the variables is ``tau = t / (T0 s)``: a derivative
@@ -38,7 +49,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Transcription", "Block", "locate", "FIXED", "SCALED", "FREE", "PARAMS"]
+__all__ = ["Transcription", "Block", "locate", "hidden_key", "FIXED", "SCALED", "FREE",
+           "PARAMS"]
 
 FIXED, SCALED, FREE = "fixed", "scaled", "free"
 #: the named parameter slots (each m long, or scalar), in order
@@ -113,23 +125,65 @@ class Transcription:
     s : MX or float     the time scale (1 unless timing is "scaled")
     """
 
-    def __init__(self, n, m, timing=FIXED, d_ref=None, hull_splits=1):
+    def __init__(self, n, m, timing=FIXED, d_ref=None, hull_splits=1, inner=1, tied=False):
         if timing not in (FIXED, SCALED, FREE):
             raise ValueError(f"unknown timing {timing!r}")
         self.n, self.m, self.timing = n, m, timing
         self.hull_splits = int(hull_splits)
         ni = n - 1
+        # with ``inner`` = K > 1 (free timing, K dividing n - 1) the positions of the K - 1
+        # nodes inside each run of K intervals are not variables: they are the spline's
+        # own, integrated from the run's first node (see :meth:`_positions`)
+        self.inner = int(inner) if timing == FREE else 1
+        if self.inner > 1 and ni % self.inner:
+            raise ValueError("`inner` must divide the interval count")
+        self.hidden = np.zeros(n, dtype=bool)
+        if self.inner > 1:
+            self.hidden[np.arange(n) % self.inner != 0] = True
+        # tied: the K intervals of a run share one duration variable, the first's
+        self.tied = bool(tied) and self.inner > 1
         per = 4 * m + (1 if timing == FREE else 0)
         self.stage = per
-        self.n_w = per * ni + 3 * m + (1 if timing == SCALED else 0)
+        # each stage: [q_k (unless hidden), v_k, a_k, u_k, d_k (unless tied to the
+        # run's first)]; the last node: [q, v, a]
+        sizes = np.full(n, per)
+        sizes[self.hidden] -= m
+        if self.tied:
+            sizes[self.hidden] -= 1
+        sizes[-1] = 3 * m
+        start = np.r_[0, np.cumsum(sizes)[:-1]]
+        self.n_w = int(sizes.sum()) + (1 if timing == SCALED else 0)
+        self._start = start
+        jm = np.arange(m)[:, None]
+        qoff = np.where(self.hidden, -1, 0)
+        self._idx = {"q": np.where(self.hidden[None, :], -1, start[None, :] + jm),
+                     "v": start[None, :] + (m + qoff * m)[None, :] + jm,
+                     "a": start[None, :] + (2 * m + qoff * m)[None, :] + jm,
+                     "u": (start[:-1] + 3 * m + qoff[:-1] * m)[None, :] + jm,
+                     "d": start[:-1] + 4 * m + qoff[:-1] * m}
+        if self.tied:
+            runs = np.arange(ni) - np.arange(ni) % self.inner
+            self._idx["d"] = self._idx["d"][runs]
         self.w = ca.MX.sym("w", self.n_w)
-        body = ca.reshape(self.w[:per * ni], per, ni)
-        last = self.w[per * ni:per * ni + 3 * m]
-        self.X = ca.horzcat(body[:3 * m, :], last)
-        self.U = body[3 * m:4 * m, :]
-        if timing == FREE:
-            self.D = body[4 * m, :]
+        if self.inner == 1:
+            body = ca.reshape(self.w[:per * ni], per, ni)
+            last = self.w[per * ni:per * ni + 3 * m]
+            self.X = ca.horzcat(body[:3 * m, :], last)
+            self.U = body[3 * m:4 * m, :]
+            if timing == FREE:
+                self.D = body[4 * m, :]
         else:
+            def pick(what):
+                idx = self._idx[what]
+                rows, cols = (idx.shape[0], idx.shape[1]) if idx.ndim == 2 else (1, idx.size)
+                return ca.reshape(ca.mtimes(_selection(idx.T.ravel(), self.n_w), self.w),
+                                  rows, cols)
+
+            v, a = pick("v"), pick("a")
+            self.U = pick("u")
+            self.D = pick("d")
+            self.X = ca.vertcat(self._positions(v, a), v, a)
+        if timing != FREE:
             self.d_ref = np.asarray(d_ref, dtype=float)
             self.D = ca.DM(self.d_ref.reshape(1, -1))
         self.s = self.w[-1] if timing == SCALED else 1.0
@@ -145,6 +199,28 @@ class Transcription:
         self.hull_intervals: dict = {}
         self.var_bounds: list = []  # (kind, tag, index array (m, K), order)
 
+    def _positions(self, v, a):
+        """The node positions (m, n) with ``inner`` > 1: the variables at every K-th node,
+        and inside each run the spline's integral from its first node,
+        ``q_{k+1} = q_k + d v_k + d^2 a_k / 2 + d^3 u_k / 6``."""
+        K, m = self.inner, self.m
+        kept = np.flatnonzero(~self.hidden)
+        Qk = ca.reshape(ca.mtimes(_selection(self._idx["q"][:, kept].T.ravel(), self.n_w),
+                                  self.w), m, kept.size)
+        first = kept[:-1]  # each run's first node
+        cols = [Qk[:, :-1]]
+        Q = Qk[:, :-1]
+        for i in range(1, K):
+            k = list(first + i - 1)
+            d = ca.repmat(self.D[:, k], m, 1)
+            Q = Q + d * (v[:, k] + d * (a[:, k] / 2 + d * self.U[:, k] / 6))
+            cols.append(Q)
+        # columns in node order: run r's offset i is node r K + i
+        order = np.argsort(np.r_[np.concatenate([first + i for i in range(K)]), self.n - 1],
+                           kind="stable")
+        allq = ca.horzcat(*cols, Qk[:, -1])
+        return ca.mtimes(allq, _selection(order, self.n).T)
+
     # -- layout --------------------------------------------------------------------
     def param(self, name):
         off, size = self._slots[name]
@@ -158,25 +234,21 @@ class Transcription:
 
     def index(self, what, nodes=None):
         """Indices into ``w`` of ``"q"``, ``"v"``, ``"a"`` at nodes (m, K), of ``"u"``
-        or ``"d"`` of intervals, or of ``"s"``."""
-        m, per, ni = self.m, self.stage, self.n - 1
+        or ``"d"`` of intervals, or of ``"s"``; -1 for a hidden node's position."""
         if what == "s":
             return np.array([self.n_w - 1])
-        if what in ("u", "d"):
-            k = np.arange(ni) if nodes is None else np.asarray(nodes)
-            if what == "d":
-                return k * per + 4 * m
-            return k[None, :] * per + 3 * m + np.arange(m)[:, None]
-        k = np.arange(self.n) if nodes is None else np.atleast_1d(nodes)
-        off = {"q": 0, "v": m, "a": 2 * m}[what]
-        base = np.where(k < ni, k * per, per * ni)
-        return base[None, :] + off + np.arange(m)[:, None]
+        idx = self._idx[what]
+        if nodes is None:
+            return idx
+        nodes = np.atleast_1d(np.asarray(nodes))
+        return idx[nodes] if what == "d" else idx[:, nodes]
 
     def pack(self, q, v, a, u, d=None, s=1.0):
         """The decision vector from node values (n, m), jerks (n-1, m) and, for free
-        timing, durations (n-1,), all in clock units."""
+        timing, durations (n-1,), all in clock units (hidden positions are dropped)."""
         out = np.zeros(self.n_w)
-        out[self.index("q")] = q.T
+        kept = ~self.hidden
+        out[self.index("q")[:, kept]] = q.T[:, kept]
         out[self.index("v")] = v.T
         out[self.index("a")] = a.T
         out[self.index("u")] = u.T
@@ -187,13 +259,32 @@ class Transcription:
         return out
 
     def unpack(self, w):
-        """``(q, v, a, u, d, s)`` in clock units from a decision vector."""
+        """``(q, v, a, u, d, s)`` in clock units from a decision vector (hidden
+        positions integrated from their run's first node)."""
         w = np.asarray(w, dtype=float).ravel()
-        q, v, a = (w[self.index(k)].T for k in "qva")
+        v, a = (w[self.index(k)].T for k in "va")
         u = w[self.index("u")].T
         d = w[self.index("d")] if self.timing == FREE else self.d_ref
         s = float(w[-1]) if self.timing == SCALED else 1.0
+        q = np.zeros((self.n, self.m))
+        kept = ~self.hidden
+        q[kept] = w[self.index("q")[:, kept]].T
+        for k in np.flatnonzero(self.hidden):
+            h = d[k - 1]
+            q[k] = q[k - 1] + h * (v[k - 1] + h * (a[k - 1] / 2 + h * u[k - 1] / 6))
         return q, v, a, u, d, s
+
+    def relation_rows(self):
+        """Which rows of ``vec(relations())`` are constraints: all but the position rows
+        of the intervals that end at a hidden node (those hold by construction)."""
+        m, ni = self.m, self.n - 1
+        keep = np.ones((ni, 3, m), dtype=bool)
+        keep[self.hidden[1:], 0, :] = False
+        return np.flatnonzero(keep.ravel())
+
+    @property
+    def n_relations(self):
+        return int(self.relation_rows().size)
 
     # -- expressions -------------------------------------------------------------------
     def relations(self):
@@ -268,6 +359,16 @@ class Transcription:
         if self.timing == SCALED and order:
             X = {"q": self.q, "v": self.v, "a": self.a}[what]
             self.add_block(kind, "nodes", X / self.s**order, order)
+        elif what == "q" and self.inner > 1:
+            # the positions that are variables by their bounds; the hidden ones by exact
+            # rows, on the nodes of ``hull_intervals[hidden_key(kind)]`` (every hidden
+            # node when absent), added lazily like the hulls
+            self.var_bounds.append((kind, "nodes", self.index(what)[:, ~self.hidden], order))
+            nodes = self.hull_intervals.get(hidden_key(kind))
+            nodes = (np.flatnonzero(self.hidden) if nodes is None
+                     else np.asarray(nodes, dtype=int))
+            if nodes.size:
+                self.add_block(kind, "hidden", self.q[:, list(nodes)], order, nodes=nodes)
         else:
             self.var_bounds.append((kind, "nodes", self.index(what), order))
 
@@ -292,7 +393,7 @@ class Transcription:
     def tie_durations(self, k):
         """Make the ``k`` intervals of every segment (``k`` consecutive intervals) equally
         long: rows ``d_i - d_{i+1} = 0`` (free timing)."""
-        if self.timing != FREE or k < 2:
+        if self.timing != FREE or k < 2 or self.tied:
             return
         ni = self.n - 1
         first = np.arange(ni).reshape(-1, k)[:, :-1].ravel()
@@ -302,9 +403,26 @@ class Transcription:
     # -- assembly ----------------------------------------------------------------------
     def g(self, blocks=None):
         """All constraint rows: the relations, then every block's ``vec``."""
-        parts = [ca.vec(self.relations())]
+        rel = ca.vec(self.relations())
+        if self.inner > 1:
+            rel = ca.mtimes(_selection(self.relation_rows(), rel.numel()), rel)
+        parts = [rel]
         parts += [ca.vec(b.expr) for b in (self.blocks if blocks is None else blocks)]
         return ca.vertcat(*parts)
+
+
+def hidden_key(kind):
+    """The key of :attr:`Transcription.hull_intervals` (and of a refinement's lazily
+    bounded sets) that holds the hidden nodes whose positions ``kind`` bounds by rows."""
+    return f"{kind}:hidden"
+
+
+def _selection(idx, n):
+    """The sparse 0/1 matrix whose product with a column of length ``n`` picks its
+    entries ``idx`` (faster to build than indexing an MX with a long list)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    pattern = ca.Sparsity.triplet(idx.size, n, list(range(idx.size)), idx.tolist())
+    return ca.DM(pattern, 1.0)
 
 
 def scaled_bounds(order, lo, hi, c, r, T0):

@@ -67,6 +67,16 @@ class PositionLimit(LimitKind):
         ni = q.shape[0] // 2
         return np.flatnonzero((bad[:ni] | bad[ni:]).any(axis=1))
 
+    def violating_nodes(self, ev, rtol):
+        """Nodes whose position is beyond ``1 + rtol`` of the limits (``rtol`` < 0: within
+        ``-rtol`` of the range from a limit), for the positions that are not variables
+        (bounded by rows, lazily)."""
+        q = ev.node_values(0)
+        span = np.where(np.isfinite(self.hi - self.lo), self.hi - self.lo, 1.0)
+        with np.errstate(invalid="ignore"):
+            bad = (q < self.lo - rtol * span) | (q > self.hi + rtol * span)
+        return np.flatnonzero(bad.any(axis=1))
+
     def peaks(self, ev):
         q_all = np.concatenate([ev.node_values(0), ev.interior_extrema_position()], axis=0)
         lo_peak = np.nanmin(q_all, axis=0)
