@@ -159,45 +159,48 @@ def test_hidden_positions_are_the_full_layouts_rows(tied):
     np.testing.assert_allclose(J, Jv, rtol=0, atol=1e-12)
 
 
+def _full_layout(monkeypatch, solve):
+    """``solve()`` with every node's state a variable (the built solvers forgotten
+    before and after: the class setting is not part of their cache key)."""
+    with monkeypatch.context() as mp:
+        mp.setattr(TimeOptimalProblem, "_hide_positions", False)
+        formulation.BUILT.clear()
+        try:
+            return solve()
+        finally:
+            formulation.BUILT.clear()
+
+
 @pytest.mark.parametrize("k", [2, 3, 4])
 def test_hidden_positions_solve_as_the_full_layout(monkeypatch, k):
-    """time_optimal on the small layout (positions inside segments integrated and
-    bounded by rows, durations one per segment) reaches the full layout's optimum: the
-    same duration to 1e-8, every waypoint passed, and position limits that bind
-    (2e-3 beyond the waypoints' range) held on a dense sampling."""
+    """time_optimal on the small layout (positions inside segments integrated, durations
+    one per segment) reaches the full layout's optimum: the same duration to 1e-8,
+    every waypoint passed."""
     rng = np.random.default_rng(4)
     wp = np.cumsum(rng.normal(scale=0.5, size=(6, 3)), axis=0)
-    lim = jk.Limits(max_velocity=1.2, max_acceleration=3.0, max_jerk=20.0,
-                    min_position=wp.min(axis=0) - 2e-3, max_position=wp.max(axis=0) + 2e-3)
+    lim = jk.Limits(max_velocity=1.2, max_acceleration=3.0, max_jerk=20.0)
+    assert TimeOptimalProblem(wp, limits=lim, subdivisions=k)._hidden_layout()
     small = jk.time_optimal(wp, limits=lim, a_end=None, subdivisions=k)
-    monkeypatch.setattr(TimeOptimalProblem, "_hide_positions", False)
-    formulation.BUILT.clear()  # the layout is not part of the cache key: a class setting
-    ref = jk.time_optimal(wp, limits=lim, a_end=None, subdivisions=k)
-    formulation.BUILT.clear()
+    ref = _full_layout(monkeypatch, lambda: jk.time_optimal(wp, limits=lim, a_end=None,
+                                                             subdivisions=k))
     assert small.duration == pytest.approx(ref.duration, rel=1e-8)
     np.testing.assert_allclose(small.trajectory(small.waypoint_times), wp, atol=1e-8)
-    q = small.trajectory(np.linspace(0.0, small.duration, 20001))
-    span = lim.max_position - lim.min_position
-    assert np.all(q <= lim.max_position + 1e-6 * span)
-    assert np.all(q >= lim.min_position - 1e-6 * span)
-    # and they bind: without them the motion is faster
-    free = jk.time_optimal(wp, limits=jk.Limits(max_velocity=1.2, max_acceleration=3.0,
-                                                 max_jerk=20.0), a_end=None, subdivisions=k)
-    assert free.duration < 0.99 * small.duration
 
 
 def test_hidden_positions_bound_by_exact_rows(monkeypatch):
     """A hidden position near or over a position limit gets an exact row on its node
     (not its interval's conservative hull): joint 0 passes 1 twice while joint 1 moves,
-    and without a limit bulges to 1.73 between; with the limit at 1 the same optimum as
-    the full layout, the limit held on a dense sampling."""
+    and without a position limit bulges to 1.73 between; with the limit at 1.2 (the
+    waypoints 0.2 from it, more than a tenth of the range: the small layout) the same
+    optimum as the full layout, the limit held on a dense sampling."""
     from jerkocp.ocp.transcription import Transcription
 
     wp = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 3.0], [0.0, 3.0]])
     base = {"max_jerk": 8.0, "max_velocity": 1.0}
     free = jk.time_optimal(wp, limits=jk.Limits(**base))
     assert free.trajectory(free.trajectory.x)[:, 0].max() > 1.5
-    lim = jk.Limits(**base, min_position=[-0.5, -1.0], max_position=[1.0, 4.0])
+    lim = jk.Limits(**base, min_position=[-0.5, -1.0], max_position=[1.2, 4.0])
+    assert TimeOptimalProblem(wp, limits=lim)._hidden_layout()
     rows = []
     add = Transcription.add_block
 
@@ -211,13 +214,58 @@ def test_hidden_positions_bound_by_exact_rows(monkeypatch):
     sol = jk.time_optimal(wp, limits=lim)
     assert rows and all(np.all(r % 4) for r in rows)  # rows on hidden nodes only
     q = sol.trajectory(np.linspace(0.0, sol.duration, 40001))
-    assert q[:, 0].max() <= 1.0 + 1.5e-6
-    monkeypatch.setattr(TimeOptimalProblem, "_hide_positions", False)
-    formulation.BUILT.clear()
-    ref = jk.time_optimal(wp, limits=lim)
-    formulation.BUILT.clear()
+    assert q[:, 0].max() <= 1.2 + 1.7e-6
+    ref = _full_layout(monkeypatch, lambda: jk.time_optimal(wp, limits=lim))
     assert sol.duration == pytest.approx(ref.duration, rel=1e-8)
-    assert sol.duration > 1.05 * free.duration
+    assert sol.duration > 1.005 * free.duration
+
+
+def test_hidden_layout_where_it_applies():
+    """The small layout: time_optimal only, 2 to 4 intervals per segment, no robot, and
+    waypoints a tenth of the range or more from every position limit."""
+    wp = np.array([[0.0, 0.0], [1.0, 0.5], [0.2, 1.0]])
+    lim = jk.Limits(max_jerk=8.0, max_velocity=1.0)
+
+    def hidden(limits=lim, **kw):
+        return TimeOptimalProblem(wp, limits=limits, **kw)._hidden_layout()
+
+    assert hidden() and hidden(subdivisions=2) and hidden(subdivisions=3)
+    assert not hidden(subdivisions=1, a_end=None) and not hidden(subdivisions=5)
+    assert not jk.TimeJerkProblem(wp, time_weight=1.0, limits=lim,
+                                  subdivisions=4)._hidden_layout()
+    far = jk.Limits(max_jerk=8.0, min_position=[-0.2, -0.5], max_position=[1.2, 1.5])
+    assert hidden(far)
+    near = jk.Limits(max_jerk=8.0, min_position=[-0.2, -0.5], max_position=[1.05, 1.5])
+    assert not hidden(near)  # joint 0's waypoint 1.0 is 0.05 from 1.05, range 1.25
+    one_sided = jk.Limits(max_jerk=8.0, max_position=[1.5, 1.09])  # 0.09 of the span 1
+    assert not hidden(one_sided)
+
+
+def test_failed_hidden_layout_falls_back_to_the_full_one(monkeypatch):
+    """Where a solve on the small layout fails (a helper's fuzz case: from this start
+    its Newton path ends in a SolverError), the attempts go on with every node's state
+    a variable, as before the small layout, and find the full layout's optimum."""
+    from jerkocp.ocp.time_problem import WaypointProblem
+
+    w = np.array([[-0.4723085749632519], [-0.47258970152054486], [-1.1319771145578477],
+                  [-1.0857826635976182]])
+    lim = jk.Limits(max_velocity=1.7356209189316216, max_jerk=0.9509411793448695)
+    left = []
+    leave = WaypointProblem.leave_hidden_layout
+
+    def spy(self):
+        out = leave(self)
+        left.append(out)
+        return out
+
+    monkeypatch.setattr(WaypointProblem, "leave_hidden_layout", spy)
+    formulation.BUILT.clear()
+    sol = jk.time_optimal(w, limits=lim, v_start=[0.905866482517404], a_end=None)
+    assert left[0] is True  # the small layout failed first
+    ref = _full_layout(monkeypatch, lambda: jk.time_optimal(
+        w, limits=lim, v_start=[0.905866482517404], a_end=None))
+    assert sol.duration == pytest.approx(ref.duration, rel=1e-9)
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), w, atol=1e-8)
 
 
 def test_unknown_block_keeps_the_graph():

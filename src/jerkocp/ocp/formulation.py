@@ -400,6 +400,11 @@ class Formulation:
                 return None
         return Refinement((idx, fr), hull) if added else None
 
+    def leave_hidden_layout(self):
+        """After a failed solve: whether the problem switched to a layout with every
+        node's state a variable (see :meth:`_hidden_nodes`); never here."""
+        return False
+
     def _hidden_nodes(self):
         """The nodes whose positions are not variables of the NLP (see
         :class:`~jerkocp.ocp.transcription.Transcription`, ``inner``): none here."""

@@ -276,6 +276,13 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         try:
             status = raise_for_status(spec, stats)
         except (InfeasibleError, SolverError) as exc:
+            if problem.leave_hidden_layout():
+                # the smaller NLP (positions inside segments integrated) failed: the same
+                # attempt, then the others, with every node's state a variable, from the
+                # first guess (the layouts' Newton steps differ, and on hard starts the
+                # full layout's lifted variables recover where the small one may not)
+                x0 = None
+                continue
             if isinstance(exc, SolverError) and not spec.capped_restoration:
                 raise with_hint(problem, spec, exc) from None
             certain = problem.feasible_start(settings)

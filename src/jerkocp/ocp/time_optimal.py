@@ -260,6 +260,7 @@ class TimeOptimalProblem(WaypointProblem):
         spec = SolverSpec("ipopt", options, verbose, {"mu_init": 1e-3})
         self.precheck()
         self._phase, self._start, self._cap = "time", None, None
+        self._full_layout = False  # each solve starts on the smaller NLP where it applies
         fastest = solve_checked(self, spec, settings)
         if self.slack == 0.0:
             return fastest

@@ -127,16 +127,15 @@ def _through_solutions(t, fixed, q_fixed, v_start, v_end, a_start, a_end, got=No
         return None
     lu, acc = got
     n = t.size
-    out = []
-    for j in range(q_fixed.shape[1]):
-        bv = np.zeros(n)  # the velocity terms of B, eq. (10)
-        bv[0], bv[-1] = -v_start[j], v_end[j]
-        rhs = np.r_[np.zeros(2 * n), bv, q_fixed[:, j], [a[j] for _, a in acc]]
-        z = lu.solve(rhs)
-        if not np.all(np.isfinite(z)):
-            return None
-        out.append((z[:n], z[n:2 * n], z[2 * n:3 * n]))
-    return out
+    m = q_fixed.shape[1]
+    bv = np.zeros((n, m))  # the velocity terms of B, eq. (10)
+    bv[0], bv[-1] = -np.asarray(v_start), v_end
+    rhs = np.vstack([np.zeros((2 * n, m)), bv, q_fixed]
+                    + [np.asarray(a, dtype=float).reshape(1, m) for _, a in acc])
+    z = lu.solve(rhs)  # every joint in one solve
+    if not np.all(np.isfinite(z)):
+        return None
+    return [(z[:n, j], z[n:2 * n, j], z[2 * n:3 * n, j]) for j in range(m)]
 
 
 def spline_through(t, fixed, q_fixed, v_start, v_end, a_start=None, a_end=None):
@@ -228,6 +227,9 @@ LAZY_NEAR = 0.9  # a first guess this near a lazily bounded limit bounds every i
 #: (a helper's fuzz: at 5 intervals per segment, iteration limits where the full
 #: layout took about 400 iterations)
 MAX_HIDDEN_RUN = 4
+#: how far from a position limit (a fraction of the joint's range) every waypoint lies
+#: for the NLP to leave the positions inside segments out of its variables
+HIDDEN_POSITION_MARGIN = 0.1
 
 
 class WaypointProblem(Formulation):
@@ -552,15 +554,48 @@ class WaypointProblem(Formulation):
     #: duration variable (``time_optimal``)
     _hide_positions = False
     _tied = False
+    #: set when a solve on the hidden layout failed: the attempts after it (Ipopt's
+    #: other barrier strategies) run on the full layout
+    _full_layout = False
 
     def _hidden_layout(self):
         """Whether this problem's NLP leaves the positions inside each segment out of its
         variables (:class:`~jerkocp.ocp.transcription.Transcription`, ``inner``): for
         :attr:`_hide_positions` problems on 2 to :data:`MAX_HIDDEN_RUN` intervals per
         segment, unless a torque limit or a user's rows need every state a variable."""
-        return (self._hide_positions and 2 <= self.subdivisions <= MAX_HIDDEN_RUN
+        return (self._hide_positions and not self._full_layout
+                and 2 <= self.subdivisions <= MAX_HIDDEN_RUN
                 and not self._user_g and not self._user_f
-                and not any(kind.needs_robot for kind in self.kinds))
+                and not any(kind.needs_robot for kind in self.kinds)
+                and self._waypoints_clear_of_position_limits())
+
+    def _waypoints_clear_of_position_limits(self):
+        """Whether every waypoint lies at least :data:`HIDDEN_POSITION_MARGIN` of its
+        joint's range (the limits' span, or with a one-sided limit the waypoints' own)
+        from every finite position limit: near one the path presses against it, which
+        the hidden positions meet only by rows added round after round, on a Newton
+        path that wandered more than the full layout's (a helper's fuzz: 62 % more
+        iterations over 55 problems with limits 0-5 % beyond the waypoints)."""
+        for kind in self.kinds:
+            if kind.order != 0:
+                continue
+            lo, hi = kind.lo, kind.hi
+            q = self.waypoints
+            span = np.where(np.isfinite(hi - lo), hi - lo, np.ptp(q, axis=0))
+            room = HIDDEN_POSITION_MARGIN * np.maximum(span, 1e-300)
+            with np.errstate(invalid="ignore"):
+                near = (q - lo < room) | (hi - q < room)
+            if np.any(near):
+                return False
+        return True
+
+    def leave_hidden_layout(self):
+        """After a failed solve: whether this problem was on the hidden layout, which
+        it now leaves for the full one (its attempts start anew there)."""
+        if not self._hidden_layout():
+            return False
+        self._full_layout = True
+        return True
 
     def _hidden_nodes(self):
         if not self._hidden_layout():
@@ -588,7 +623,8 @@ class WaypointProblem(Formulation):
         return out
 
     def _structure(self):
-        return (self.subdivisions, self._v["a_start"] is None, self._v["a_end"] is None)
+        return (self.subdivisions, self._v["a_start"] is None, self._v["a_end"] is None,
+                self._hidden_layout())
 
     def _time_unit(self, total):
         """The time unit of the solve: a segment's mean duration, so that the scaled

@@ -22,16 +22,16 @@ Three ways of feeding it, the same equations:
 - free interval durations: every ``d_k`` a variable (``TimeJerkProblem``,
   ``time_optimal``).
 
-Through waypoints (free timing, ``inner=K`` intervals per segment) the positions of the
-``K - 1`` nodes inside each segment are not variables but the spline's own, integrated
-from the segment's first node, and their relations are dropped (they hold by
-construction); with ``tied`` the segment's intervals share one duration variable instead
-of tie rows. Through 101 six-joint waypoints on four intervals each that is 7288
-variables and 5400 rows instead of 9388 and 7500 (after Ipopt removes the fixed ones),
-the same optimum in the same iterations, 30 % less of Ipopt's time. Those positions
-then have no variable bounds: a position limit bounds them through the hull rows of
-their interval, which the refinement adds where the check finds one exceeded, at a
-node too.
+Through waypoints (free timing, ``inner=K`` intervals per segment; ``time_optimal``
+with 2 to 4 of them) the positions of the ``K - 1`` nodes inside each segment are not
+variables but the spline's own, integrated from the segment's first node, and their
+relations are dropped (they hold by construction); with ``tied`` the segment's
+intervals share one duration variable instead of tie rows. Through 101 six-joint
+waypoints on four intervals each that is 7288 variables and 5400 rows instead of 9388
+and 7500 (after Ipopt removes the fixed ones), the same optimum in the same iterations,
+a quarter less of Ipopt's time. Those positions have no variable bounds: a position
+limit bounds them by exact rows on their nodes (``hull_intervals[hidden_key(kind)]``),
+which the refinement adds where the check finds one exceeded, like the hulls.
 
 Units are scaled so that the solver's tolerances mean the same at every scale: time by
 ``T0`` (the grid's span, or the first guess of the duration), joint ``j``'s positions
@@ -114,10 +114,17 @@ class Transcription:
     hull_splits : int
         Pieces per interval for the Bernstein (convex-hull) bounds of position and
         velocity: the bound is conservative by at most ``|jerk| h^2 / (8 k^2)`` in velocity.
+    inner : int
+        Free timing: runs of ``inner`` intervals (dividing ``n - 1``) whose inner nodes'
+        positions are not variables (1: every position a variable).
+    tied : bool
+        With ``inner`` > 1: the intervals of a run share one duration variable.
 
     Attributes
     ----------
     w : MX column       all decision variables, stage by stage: ``x_0, u_0, [d_0], x_1, ...``
+                        (a hidden node without its ``q``, a tied interval without its ``d``)
+    hidden : bool (n,)  the nodes whose positions are not variables (``index("q")``: -1)
     p : MX column       parameters (:data:`PARAMS`)
     X : MX (3m, n)      node states; ``q``, ``v``, ``a`` are its (m, n) row blocks
     U : MX (m, n-1)     interval jerks
