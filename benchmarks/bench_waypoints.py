@@ -465,7 +465,11 @@ def markdown(res, figdir=None) -> str:
            "the path), with the robot at rest one sample before and after: jerk by "
            "central differences of the acceleration (a planner without a jerk limit "
            "shows its acceleration steps as jerk of order step/2 ms), J = integral of "
-           "jerk^2 summed over joints, torque rate by central differences of "
+           "jerk^2 summed over joints (each acceleration step adds step^2 / 2 ms to it, "
+           "so a planner without a jerk limit has a J that doubles with the sampling "
+           "rate and is infinite in continuous time; jerkocp's is the exact integral of "
+           "its piecewise-constant jerk, at any rate), torque rate by central "
+           "differences of "
            "`pinocchio.rnea` torques. v, a, j over: the largest of |v|/vmax, |a|/amax, "
            "|j|/jmax over samples and joints, minus 1 (negative: under the limit).", ""]
     header = ["planner", "first call", "time", "time / TOPP-RA", "duration [s]",

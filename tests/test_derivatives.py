@@ -241,6 +241,23 @@ def test_hidden_layout_where_it_applies():
     assert not hidden(one_sided)
 
 
+def test_hidden_layout_iteration_budget():
+    """A solve on the small layout gets at most HIDDEN_MAX_ITER iterations before the
+    full layout takes over, unless the caller set ``max_iter``; other problems keep
+    their options."""
+    from jerkocp.ocp.solvers import SolverSpec
+    from jerkocp.ocp.time_problem import HIDDEN_MAX_ITER
+
+    wp = np.array([[0.0, 0.0], [1.0, 0.5], [0.2, 1.0]])
+    lim = jk.Limits(max_jerk=8.0, max_velocity=1.0)
+    prob = TimeOptimalProblem(wp, limits=lim)
+    assert prob.layout_options(SolverSpec("ipopt", {})).options["max_iter"] == HIDDEN_MAX_ITER
+    given = prob.layout_options(SolverSpec("ipopt", {"max_iter": 5000}))
+    assert given.options["max_iter"] == 5000
+    full = TimeOptimalProblem(wp, limits=lim, subdivisions=6)
+    assert "max_iter" not in full.layout_options(SolverSpec("ipopt", {})).options
+
+
 def test_failed_hidden_layout_falls_back_to_the_full_one(monkeypatch):
     """Where a solve on the small layout fails (a helper's fuzz case: from this start
     its Newton path ends in a SolverError), the attempts go on with every node's state

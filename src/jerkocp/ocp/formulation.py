@@ -400,6 +400,11 @@ class Formulation:
                 return None
         return Refinement((idx, fr), hull) if added else None
 
+    def layout_options(self, spec):
+        """The solver spec of the first attempts on this problem's layout (see
+        :meth:`leave_hidden_layout`): ``spec`` itself here."""
+        return spec
+
     def leave_hidden_layout(self):
         """After a failed solve: whether the problem switched to a layout with every
         node's state a variable (see :meth:`_hidden_nodes`); never here."""

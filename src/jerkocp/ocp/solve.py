@@ -250,6 +250,7 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
     exceeded limits."""
     if problem.timing == FREE:
         spec = spec.with_defaults(**FREE_DURATION_OPTIONS)
+    full_spec, spec = spec, problem.layout_options(spec)
     ref = problem.initial_refinement(settings)
     x0 = None
     elapsed = built_time = 0.0
@@ -277,11 +278,12 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
             status = raise_for_status(spec, stats)
         except (InfeasibleError, SolverError) as exc:
             if problem.leave_hidden_layout():
-                # the smaller NLP (positions inside segments integrated) failed: the same
-                # attempt, then the others, with every node's state a variable, from the
-                # first guess (the layouts' Newton steps differ, and on hard starts the
-                # full layout's lifted variables recover where the small one may not)
-                x0 = None
+                # the smaller NLP (positions inside segments integrated) failed or ran
+                # past its iteration budget: the same attempt, then the others, with
+                # every node's state a variable, from the first guess (the layouts'
+                # Newton steps differ, and on hard starts the full layout's lifted
+                # variables recover where the small one may not)
+                x0, spec = None, full_spec
                 continue
             if isinstance(exc, SolverError) and not spec.capped_restoration:
                 raise with_hint(problem, spec, exc) from None

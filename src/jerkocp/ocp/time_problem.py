@@ -127,15 +127,16 @@ def _through_solutions(t, fixed, q_fixed, v_start, v_end, a_start, a_end, got=No
         return None
     lu, acc = got
     n = t.size
-    m = q_fixed.shape[1]
-    bv = np.zeros((n, m))  # the velocity terms of B, eq. (10)
-    bv[0], bv[-1] = -np.asarray(v_start), v_end
-    rhs = np.vstack([np.zeros((2 * n, m)), bv, q_fixed]
-                    + [np.asarray(a, dtype=float).reshape(1, m) for _, a in acc])
-    z = lu.solve(rhs)  # every joint in one solve
-    if not np.all(np.isfinite(z)):
-        return None
-    return [(z[:n, j], z[n:2 * n, j], z[2 * n:3 * n, j]) for j in range(m)]
+    out = []
+    for j in range(q_fixed.shape[1]):
+        bv = np.zeros(n)  # the velocity terms of B, eq. (10)
+        bv[0], bv[-1] = -v_start[j], v_end[j]
+        rhs = np.r_[np.zeros(2 * n), bv, q_fixed[:, j], [a[j] for _, a in acc]]
+        z = lu.solve(rhs)
+        if not np.all(np.isfinite(z)):
+            return None
+        out.append((z[:n], z[n:2 * n], z[2 * n:3 * n]))
+    return out
 
 
 def spline_through(t, fixed, q_fixed, v_start, v_end, a_start=None, a_end=None):
@@ -230,6 +231,11 @@ MAX_HIDDEN_RUN = 4
 #: how far from a position limit (a fraction of the joint's range) every waypoint lies
 #: for the NLP to leave the positions inside segments out of its variables
 HIDDEN_POSITION_MARGIN = 0.1
+#: the Ipopt iterations a solve on that smaller NLP gets before the full layout takes
+#: over (well-posed problems take 20-60; in a helper's fuzz a few hard ones wandered
+#: for hundreds, one failing only after 3000 iterations and 200 s, where the full
+#: layout gave up in 24 s)
+HIDDEN_MAX_ITER = 200
 
 
 class WaypointProblem(Formulation):
@@ -562,7 +568,9 @@ class WaypointProblem(Formulation):
         """Whether this problem's NLP leaves the positions inside each segment out of its
         variables (:class:`~jerkocp.ocp.transcription.Transcription`, ``inner``): for
         :attr:`_hide_positions` problems on 2 to :data:`MAX_HIDDEN_RUN` intervals per
-        segment, unless a torque limit or a user's rows need every state a variable."""
+        segment whose waypoints are clear of the position limits, unless a torque limit
+        or a user's rows need every state a variable, and until a solve on it failed
+        (:meth:`leave_hidden_layout`; docs/theory.md, "Free durations")."""
         return (self._hide_positions and not self._full_layout
                 and 2 <= self.subdivisions <= MAX_HIDDEN_RUN
                 and not self._user_g and not self._user_f
@@ -588,6 +596,13 @@ class WaypointProblem(Formulation):
             if np.any(near):
                 return False
         return True
+
+    def layout_options(self, spec):
+        """On the hidden layout at most :data:`HIDDEN_MAX_ITER` Ipopt iterations (unless
+        the caller set ``max_iter``) before the full layout takes over."""
+        if self._hidden_layout():
+            return spec.with_defaults(max_iter=HIDDEN_MAX_ITER)
+        return spec
 
     def leave_hidden_layout(self):
         """After a failed solve: whether this problem was on the hidden layout, which
