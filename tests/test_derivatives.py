@@ -160,8 +160,9 @@ def test_hidden_positions_are_the_full_layouts_rows(tied):
 
 
 def _full_layout(monkeypatch, solve):
-    """``solve()`` with every node's state a variable (the built solvers forgotten
-    before and after: the class setting is not part of their cache key)."""
+    """``solve()`` with every node's state a variable, its solver built anew (the
+    layout is part of the cache key, through ``_structure``; the cache is cleared
+    before and after all the same, so that no test sees another's solvers)."""
     with monkeypatch.context() as mp:
         mp.setattr(TimeOptimalProblem, "_hide_positions", False)
         formulation.BUILT.clear()
