@@ -150,7 +150,6 @@ class Transcription:
         # tied: the K intervals of a run share one duration variable, the first's
         self.tied = bool(tied) and self.inner > 1
         per = 4 * m + (1 if timing == FREE else 0)
-        self.stage = per
         # each stage: [q_k (unless hidden), v_k, a_k, u_k, d_k (unless tied to the
         # run's first)]; the last node: [q, v, a]
         sizes = np.full(n, per)
@@ -160,7 +159,6 @@ class Transcription:
         sizes[-1] = 3 * m
         start = np.r_[0, np.cumsum(sizes)[:-1]]
         self.n_w = int(sizes.sum()) + (1 if timing == SCALED else 0)
-        self._start = start
         jm = np.arange(m)[:, None]
         qoff = np.where(self.hidden, -1, 0)
         self._idx = {"q": np.where(self.hidden[None, :], -1, start[None, :] + jm),
