@@ -70,7 +70,8 @@ def _tridiagonal(d0, d1):
     n = d0.size
     i = np.arange(n)
     k = np.arange(n - 1)
-    return (np.r_[i, k, k + 1], np.r_[i, k + 1, k], np.r_[d0, d1, d1])
+    cat = np.concatenate  # (np.r_ costs more than these small solves at their sizes)
+    return cat((i, k, k + 1)), cat((i, k + 1, k)), cat((d0, d1, d1))
 
 
 def _overdetermined(n, fixed, accelerations):
@@ -89,8 +90,9 @@ def _through_kkt(t, fixed, a_start, a_end):
     n = t.size
     h = np.diff(t)
     inv = 1.0 / h
-    e0 = np.r_[inv, 0.0] + np.r_[0.0, inv]  # E = D^T diag(1/h) D
-    k0 = np.r_[h / 3, 0.0] + np.r_[0.0, h / 3]  # eq. (7)'s tridiagonal K
+    zero = np.zeros(1)
+    e0 = np.concatenate((inv, zero)) + np.concatenate((zero, inv))  # E = D^T diag(1/h) D
+    k0 = np.concatenate((h / 3, zero)) + np.concatenate((zero, h / 3))  # eq. (7)'s K
     er, ec, ev = _tridiagonal(e0, -inv)
     kr, kc, kv = _tridiagonal(k0, h / 6)
     acc = [(i, a) for i, a in ((0, a_start), (n - 1, a_end)) if a is not None]
@@ -107,7 +109,8 @@ def _through_kkt(t, fixed, a_start, a_end):
     v = np.concatenate(vals)
     size = c0 + n + nf + na
     lower = r >= c0  # the constraint rows, mirrored above the diagonal
-    kkt = sp.csc_matrix((np.r_[v, v[lower]], (np.r_[r, c[lower]], np.r_[c, r[lower]])),
+    kkt = sp.csc_matrix((np.concatenate((v, v[lower])), (np.concatenate((r, c[lower])),
+                                                         np.concatenate((c, r[lower])))),
                         shape=(size, size))
     try:
         return spla.splu(kkt), acc
@@ -131,7 +134,8 @@ def _through_solutions(t, fixed, q_fixed, v_start, v_end, a_start, a_end, got=No
     for j in range(q_fixed.shape[1]):
         bv = np.zeros(n)  # the velocity terms of B, eq. (10)
         bv[0], bv[-1] = -v_start[j], v_end[j]
-        rhs = np.r_[np.zeros(2 * n), bv, q_fixed[:, j], [a[j] for _, a in acc]]
+        rhs = np.concatenate((np.zeros(2 * n), bv, q_fixed[:, j],
+                              np.array([a[j] for _, a in acc], dtype=float)))
         z = lu.solve(rhs)
         if not np.all(np.isfinite(z)):
             return None
@@ -323,9 +327,9 @@ class WaypointProblem(Formulation):
     def _grid(self, h):
         """Node times from segment durations (subdivided evenly)."""
         k = self.subdivisions
-        tw = self._t0 + np.r_[0.0, np.cumsum(h)]
+        tw = self._t0 + np.concatenate((np.zeros(1), np.cumsum(h)))
         frac = np.arange(k) / k
-        return np.r_[(tw[:-1, None] + h[:, None] * frac).ravel(), tw[-1]]
+        return np.concatenate(((tw[:-1, None] + h[:, None] * frac).ravel(), tw[-1:]))
 
     def _through(self, h):
         """The jerk-optimal spline through the waypoints with segment durations ``h``."""
