@@ -28,7 +28,6 @@ from .transcription import (
     FREE,
     SCALED,
     Transcription,
-    hidden_key,
     locate,
     scaled_bounds,
 )
@@ -88,14 +87,19 @@ class Numbers:
 @dataclass(frozen=True)
 class Refinement:
     """What the refinement rounds have added: the torque samples ``(intervals,
-    fractions)`` and, per lazily bounded kind, the intervals whose hulls are bounded."""
+    fractions)``, per lazily bounded kind the intervals whose hulls are bounded, and
+    per position kind of a layout with hidden positions the hidden nodes bounded by
+    rows (:meth:`Formulation._hidden_nodes`)."""
 
     samples: tuple
     hull: dict
+    nodes: dict = field(default_factory=dict)
 
     def key(self):
         parts = [self.samples[0].tobytes(), self.samples[1].tobytes()]
-        parts += [f"{k}:".encode() + np.asarray(v).tobytes() for k, v in sorted(self.hull.items())]
+        for tag, sets in ((b"hull", self.hull), (b"nodes", self.nodes)):
+            parts += [tag + f":{k}:".encode() + np.asarray(v).tobytes()
+                      for k, v in sorted(sets.items())]
         return hashlib.sha256(b"|".join(parts)).digest()
 
 
@@ -364,7 +368,7 @@ class Formulation:
         round, as free durations move it to an interval not yet bounded (see
         :meth:`WaypointProblem.initial_refinement`)."""
         idx, fr = ref.samples
-        hull = dict(ref.hull)
+        hull, nodes = dict(ref.hull), dict(ref.nodes)
         added = False
         for kind in self.kinds:
             if not set(kind.keys) & set(bad):
@@ -386,19 +390,19 @@ class Formulation:
                         new = np.arange(self.n - 1)
                     hull[kind.name] = np.union1d(hull[kind.name], new)
                     grew = True
-                key = hidden_key(kind.name)
-                if key in hull:  # positions that are not variables, bounded by rows
+                if kind.name in nodes:  # positions that are not variables: by rows
                     hidden = self._hidden_nodes()
                     new = np.intersect1d(kind.violating_nodes(ev, RTOL), hidden)
-                    if new.size and not np.all(np.isin(new, hull[key])):
-                        hull[key] = hidden if last else np.union1d(hull[key], new)
+                    if new.size and not np.all(np.isin(new, nodes[kind.name])):
+                        nodes[kind.name] = (hidden if last
+                                            else np.union1d(nodes[kind.name], new))
                         grew = True
                 if not grew:
                     return None
                 added = True
             else:
                 return None
-        return Refinement((idx, fr), hull) if added else None
+        return Refinement((idx, fr), hull, nodes) if added else None
 
     def layout_options(self, spec):
         """The solver spec of the first attempts on this problem's layout (see
@@ -515,6 +519,7 @@ class Formulation:
         tr.dynamics = self._rnea
         tr.torque_samples = ref.samples
         tr.hull_intervals = dict(ref.hull)
+        tr.hidden_rows = dict(ref.nodes)
         tr.torque_expression = lambda q, v, a: self._torque_expression(tr, q, v, a)
         torque_kind = None
         for kind in self.kinds:

@@ -36,7 +36,7 @@ from .formulation import (
 )
 from .solve import deprecated_settings, solve_checked, split_settings
 from .solvers import RETRIES, SolverSpec
-from .transcription import FREE, Transcription, hidden_key
+from .transcription import FREE, Transcription
 
 __all__ = ["TimeJerkProblem", "WaypointProblem", "spline_through"]
 
@@ -509,11 +509,11 @@ class WaypointProblem(Formulation):
         hidden = self._hidden_nodes()
         if settings.max_refinements == 0:  # no round after this solve: bound them all
             hull = {k: np.arange(self.n - 1) for k in ref.hull}
-            hull.update({hidden_key(k.name): hidden for k in self.kinds
-                         if k.name in ref.hull and k.order == 0 and hidden.size})
-            return dataclasses.replace(ref, hull=hull)
+            nodes = {k.name: hidden for k in self.kinds
+                     if k.name in ref.hull and k.order == 0 and hidden.size}
+            return dataclasses.replace(ref, hull=hull, nodes=nodes)
         ev = Evaluation(self._guess(settings, None))
-        hull = dict(ref.hull)
+        hull, nodes = dict(ref.hull), dict(ref.nodes)
         for kind in self.kinds:
             if kind.name in hull and kind.order == 1:
                 near = kind.violating_intervals(ev, LAZY_NEAR - 1.0)
@@ -523,8 +523,8 @@ class WaypointProblem(Formulation):
                 # the hidden positions that start within a tenth of the range of a
                 # limit are bounded from the start, the others once found exceeded
                 near = kind.violating_nodes(ev, LAZY_NEAR - 1.0)
-                hull[hidden_key(kind.name)] = np.intersect1d(near, hidden)
-        return dataclasses.replace(ref, hull=hull)
+                nodes[kind.name] = np.intersect1d(near, hidden)
+        return dataclasses.replace(ref, hull=hull, nodes=nodes)
 
     def restart(self, built, numbers, x, chk):
         """The last result slowed down uniformly until the limits it exceeded hold, with a

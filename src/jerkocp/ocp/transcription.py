@@ -30,8 +30,8 @@ intervals share one duration variable instead of tie rows. Through 101 six-joint
 waypoints on four intervals each that is 7288 variables and 5400 rows instead of 9388
 and 7500 (after Ipopt removes the fixed ones), the same optimum in the same iterations,
 a quarter less of Ipopt's time. Those positions have no variable bounds: a position
-limit bounds them by exact rows on their nodes (``hull_intervals[hidden_key(kind)]``),
-which the refinement adds where the check finds one exceeded, like the hulls.
+limit bounds them by exact rows on their nodes (``hidden_rows[kind]``), which the
+refinement adds where the check finds one exceeded, like the hulls.
 
 Units are scaled so that the solver's tolerances mean the same at every scale: time by
 ``T0`` (the grid's span, or the first guess of the duration), joint ``j``'s positions
@@ -49,8 +49,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Transcription", "Block", "locate", "hidden_key", "FIXED", "SCALED", "FREE",
-           "PARAMS"]
+__all__ = ["Transcription", "Block", "locate", "FIXED", "SCALED", "FREE", "PARAMS"]
 
 FIXED, SCALED, FREE = "fixed", "scaled", "free"
 #: the named parameter slots (each m long, or scalar), in order
@@ -202,6 +201,7 @@ class Transcription:
         self._step, self._at = _interval_functions(m)
         self.blocks: list[Block] = []
         self.hull_intervals: dict = {}
+        self.hidden_rows: dict = {}  # kind -> hidden nodes whose positions it bounds
         self.var_bounds: list = []  # (kind, tag, index array (m, K), order)
 
     def _positions(self, v, a):
@@ -366,10 +366,10 @@ class Transcription:
             self.add_block(kind, "nodes", X / self.s**order, order)
         elif what == "q" and self.inner > 1:
             # the positions that are variables by their bounds; the hidden ones by exact
-            # rows, on the nodes of ``hull_intervals[hidden_key(kind)]`` (every hidden
-            # node when absent), added lazily like the hulls
+            # rows, on the nodes of ``hidden_rows[kind]`` (every hidden node when
+            # absent), added lazily like the hulls
             self.var_bounds.append((kind, "nodes", self.index(what)[:, ~self.hidden], order))
-            nodes = self.hull_intervals.get(hidden_key(kind))
+            nodes = self.hidden_rows.get(kind)
             nodes = (np.flatnonzero(self.hidden) if nodes is None
                      else np.asarray(nodes, dtype=int))
             if nodes.size:
@@ -414,12 +414,6 @@ class Transcription:
         parts = [rel]
         parts += [ca.vec(b.expr) for b in (self.blocks if blocks is None else blocks)]
         return ca.vertcat(*parts)
-
-
-def hidden_key(kind):
-    """The key of :attr:`Transcription.hull_intervals` (and of a refinement's lazily
-    bounded sets) that holds the hidden nodes whose positions ``kind`` bounds by rows."""
-    return f"{kind}:hidden"
 
 
 def _selection(idx, n):

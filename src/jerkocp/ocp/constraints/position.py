@@ -58,24 +58,23 @@ class PositionLimit(LimitKind):
         tr.bound_nodes(self.name, "q", 0)
         tr.bound_hull(self.name, 0)
 
-    def violating_intervals(self, ev, rtol):
-        """Intervals whose position leaves the limits between their nodes."""
-        q = ev.interior_extrema_position()  # (2 (n-1), m): two roots per interval
+    def _outside(self, q, rtol):
+        """Where positions ``q`` (K, m) lie beyond the limits by more than ``rtol`` of
+        the range (``rtol`` < 0: within ``-rtol`` of the range from a limit)."""
         span = np.where(np.isfinite(self.hi - self.lo), self.hi - self.lo, 1.0)
         with np.errstate(invalid="ignore"):
-            bad = (q < self.lo - rtol * span) | (q > self.hi + rtol * span)
-        ni = q.shape[0] // 2
+            return (q < self.lo - rtol * span) | (q > self.hi + rtol * span)
+
+    def violating_intervals(self, ev, rtol):
+        """Intervals whose position leaves the limits between their nodes."""
+        bad = self._outside(ev.interior_extrema_position(), rtol)  # two roots each
+        ni = bad.shape[0] // 2
         return np.flatnonzero((bad[:ni] | bad[ni:]).any(axis=1))
 
     def violating_nodes(self, ev, rtol):
-        """Nodes whose position is beyond ``1 + rtol`` of the limits (``rtol`` < 0: within
-        ``-rtol`` of the range from a limit), for the positions that are not variables
-        (bounded by rows, lazily)."""
-        q = ev.node_values(0)
-        span = np.where(np.isfinite(self.hi - self.lo), self.hi - self.lo, 1.0)
-        with np.errstate(invalid="ignore"):
-            bad = (q < self.lo - rtol * span) | (q > self.hi + rtol * span)
-        return np.flatnonzero(bad.any(axis=1))
+        """Nodes whose position leaves the limits (see :meth:`_outside`), for the
+        positions that are not variables (bounded by rows, lazily)."""
+        return np.flatnonzero(self._outside(ev.node_values(0), rtol).any(axis=1))
 
     def peaks(self, ev):
         q_all = np.concatenate([ev.node_values(0), ev.interior_extrema_position()], axis=0)
