@@ -26,8 +26,9 @@ def transcription(phase, splits, problem="time"):
     if problem == "time":
         prob = TimeOptimalProblem(wp, limits=LIMITS, subdivisions=3)
         prob._phase, prob._cap = phase, 3.0
-    else:
-        prob = jk.TimeJerkProblem(wp, time_weight=0.3, limits=LIMITS, subdivisions=2)
+    else:  # "jerk": equal intervals per segment (the default), "jerk-free": free ones
+        prob = jk.TimeJerkProblem(wp, time_weight=0.3, limits=LIMITS, subdivisions=2,
+                                  equal_intervals=problem == "jerk")
     hull = {k.name: np.array([0, 2, 5]) for k in prob.kinds
             if k.name in ("velocity", "position")}
     tr, f, _, _ = prob._transcribe(splits, Refinement((np.zeros(0, int), np.zeros(0)), hull))
@@ -43,7 +44,7 @@ def point(tr, seed):
 
 
 CASES = [("time", 1, "time"), ("jerk", 1, "time"), ("time", 2, "time"),
-         ("jerk", 3, "time"), (None, 2, "jerk")]
+         ("jerk", 3, "time"), (None, 2, "jerk"), (None, 2, "jerk-free")]
 
 
 @pytest.mark.parametrize("phase,splits,problem", CASES)
@@ -51,11 +52,12 @@ def test_rows_and_jacobian_equal_casadi(phase, splits, problem):
     tr, _, _ = transcription(phase, splits, problem)
     rows = PolyRows.from_transcription(tr)
     kinds = {b.kind + "/" + b.tag for b in tr.blocks}
-    # time_optimal's NLP leaves the positions inside segments out of its variables
-    # (bounded by rows) and its intervals of a segment share one duration: no tie rows
-    assert (tr.inner > 1) == tr.tied == (problem == "time")
+    # with equal intervals per segment the NLP leaves the positions inside segments out
+    # of its variables (bounded by rows) and a segment's intervals share one duration:
+    # no tie rows
+    assert (tr.inner > 1) == tr.tied == (problem != "jerk-free")
     want = {"velocity/hull", "position/hull"}
-    want |= {"position/hidden"} if problem == "time" else set()
+    want |= {"position/hidden"} if problem != "jerk-free" else set()
     want |= {"duration/cap"} if phase == "jerk" else set()
     assert want <= kinds
     g = tr.g()
@@ -222,8 +224,9 @@ def test_hidden_positions_bound_by_exact_rows(monkeypatch):
 
 
 def test_hidden_layout_where_it_applies():
-    """The small layout: time_optimal only, 2 to 4 intervals per segment, no robot, and
-    waypoints a tenth of the range or more from every position limit."""
+    """The small layout: equal intervals per segment (time_optimal, and TimeJerkProblem
+    unless ``equal_intervals=False``), 2 to 4 of them, no robot, and waypoints a tenth
+    of the range or more from every position limit."""
     wp = np.array([[0.0, 0.0], [1.0, 0.5], [0.2, 1.0]])
     lim = jk.Limits(max_jerk=8.0, max_velocity=1.0)
 
@@ -232,8 +235,10 @@ def test_hidden_layout_where_it_applies():
 
     assert hidden() and hidden(subdivisions=2) and hidden(subdivisions=3)
     assert not hidden(subdivisions=1, a_end=None) and not hidden(subdivisions=5)
-    assert not jk.TimeJerkProblem(wp, time_weight=1.0, limits=lim,
-                                  subdivisions=4)._hidden_layout()
+    assert jk.TimeJerkProblem(wp, time_weight=1.0, limits=lim,
+                              subdivisions=4)._hidden_layout()
+    assert not jk.TimeJerkProblem(wp, time_weight=1.0, limits=lim, subdivisions=4,
+                                  equal_intervals=False)._hidden_layout()
     far = jk.Limits(max_jerk=8.0, min_position=[-0.2, -0.5], max_position=[1.2, 1.5])
     assert hidden(far)
     near = jk.Limits(max_jerk=8.0, min_position=[-0.2, -0.5], max_position=[1.05, 1.5])

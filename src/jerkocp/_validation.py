@@ -183,6 +183,13 @@ def as_count(value, name: str, minimum: int) -> int:
     return int(value)
 
 
+def as_flag(value, name: str) -> bool:
+    """A ``True`` / ``False`` option (a bool or numpy bool, not a number or a string)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"`{name}` must be True or False, got {value!r}.")
+    return bool(value)
+
+
 def as_positive(value, name: str) -> float:
     """A positive, finite scalar."""
     arr = as_array(value, name)

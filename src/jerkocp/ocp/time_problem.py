@@ -22,7 +22,8 @@ import scipy.sparse.linalg as spla
 from .. import _budget
 from .._spline import ClampedCubicSpline
 from .._threads import single_blas_thread
-from .._validation import MAX_VALUE, as_array, as_count, as_joint_values, as_positive, as_times
+from .._validation import (MAX_VALUE, as_array, as_count, as_flag, as_joint_values, as_positive,
+                           as_times)
 from ..dynamics import robot_joints
 from .check import Evaluation
 from .constraints import Precheck
@@ -846,8 +847,9 @@ class TimeJerkProblem(WaypointProblem):
 
     def __init__(self, waypoints, v_start=0.0, v_end=0.0, *, time_weight, jerk_weight=1.0,
                  limits=None, robot=None, a_start=None, a_end=None, subdivisions=1,
-                 initial_times=None, **deprecated):
+                 initial_times=None, equal_intervals=True, **deprecated):
         self._settings = deprecated_settings(deprecated, type(self).__name__)
+        self.equal_intervals = as_flag(equal_intervals, "equal_intervals")
         self.time_weight = as_positive(time_weight, "time_weight")
         self.jerk_weight = as_positive(jerk_weight, "jerk_weight")
         args = (v_start, v_end, a_start, a_end, limits, robot, subdivisions)
@@ -885,6 +887,23 @@ class TimeJerkProblem(WaypointProblem):
 
     def _objective_terms(self):
         return ("time", "jerk")
+
+    # with equal intervals the segment's duration is its one variable, and the positions
+    # inside it may be left out (the layout time_optimal uses)
+    @property
+    def _hide_positions(self):
+        return self.equal_intervals
+
+    @property
+    def _tied(self):
+        return self.equal_intervals
+
+    def _extra_blocks(self, tr):
+        if self.equal_intervals:
+            tr.tie_durations(self.subdivisions)
+
+    def _structure(self):
+        return super()._structure() + (self.equal_intervals,)
 
     def _scaling(self, settings):
         # the units come from the problem, not from where the caller starts: scaled by
