@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import fmt_ratio, fmt_time, md_table, save_figure, timeit  # noqa: E402
 
 DT = 1e-3  # sampling step of every metric (s)
+FINE = 10  # the second J is sampled FINE times as often
 SEED = 20240611  # the waypoint generator's seed (one stream per waypoint count)
 STEP = 0.3  # standard deviation of a joint's move per waypoint (rad)
 MARGIN = 0.2  # waypoints keep this far inside the position limits (rad)
@@ -82,12 +83,13 @@ class Plan:
         self.note = note
 
 
-def sample(plan, case):
-    """Samples every DT (the last step adjusted to end at the duration), with one sample
-    at rest before the start and one after the end: a step of acceleration at either
-    end counts as jerk, as it does between any two samples."""
+def sample(plan, case, dt=None):
+    """Samples every ``dt`` (default DT; the last step adjusted to end at the duration),
+    with one sample at rest before the start and one after the end: a step of
+    acceleration at either end counts as jerk, as it does between any two samples."""
     T = plan.duration
-    t = np.linspace(0.0, T, max(2, int(round(T / DT)) + 1))
+    dt = DT if dt is None else dt
+    t = np.linspace(0.0, T, max(2, int(round(T / dt)) + 1))
     q, v, a = (np.asarray(x, float) for x in plan.evaluate(t))
     h = t[1] - t[0]
     wp = case["waypoints"]
@@ -108,6 +110,10 @@ def measure(plan, case, keep_profile=False):
     the two ends (``end_error``)."""
     t, q, v, a = sample(plan, case)
     j = np.gradient(a, t, axis=0)
+    # the same J sampled ten times as often: a planner's whose accelerations jump grows
+    # with the rate (about tenfold), an exact integral's does not
+    tf, _, _, af = sample(plan, case, DT / FINE)
+    jf = np.gradient(af, tf, axis=0)
     model = case["model"]
     data = model.createData()
     tau = np.array([pin.rnea(model, data, q[k], v[k], a[k]) for k in range(t.size)])
@@ -115,6 +121,7 @@ def measure(plan, case, keep_profile=False):
     wp = case["waypoints"]
     out = {"duration": plan.duration,
            "J": float(np.sum(np.trapezoid(j**2, t, axis=0))),
+           "J_fine": float(np.sum(np.trapezoid(jf**2, tf, axis=0))),
            "peak_jerk": float(np.abs(j).max()),
            "torque_rate": float(np.abs(dtau).max()),
            "over_v": float((np.abs(v) / case["vmax"]).max()) - 1.0,
@@ -322,8 +329,8 @@ def jerkocp_rows(case, repeat=REPEAT, keep_profile=False, peers=None):
     shortest motion), ``time_optimal`` with the ``slack`` that gives COPP TOPP3's
     duration (equal duration: compare the jerk), the same on ``SMOOTH_SUBDIVISIONS``
     intervals per segment in the smoothing solve, and ``TimeJerkProblem`` with a weight
-    on the duration (four intervals per segment, rest to rest with zero end
-    accelerations like the others)."""
+    on the duration (four equal intervals per segment, then four free ones; rest to
+    rest with zero end accelerations like the others)."""
     limits = jk.Limits(max_velocity=case["vmax"], max_acceleration=AMAX, max_jerk=JMAX)
     wp = case["waypoints"]
     rows = {}
@@ -349,6 +356,12 @@ def jerkocp_rows(case, repeat=REPEAT, keep_profile=False, peers=None):
                                             a_start=0.0, a_end=0.0,
                                             subdivisions=4).solve()),
         case, repeat, keep_profile)
+    # the same with every interval's duration free (a 0.2 % lower optimum of k_T T + J,
+    # a harder NLP; not plotted: it would overlay the row above)
+    rows[f"jerkocp TimeJerkProblem, time_weight {TIME_WEIGHT:g}, equal_intervals=False"] = \
+        run_planner(lambda: _jk_plan(jk.TimeJerkProblem(
+            wp, time_weight=TIME_WEIGHT, limits=limits, a_start=0.0, a_end=0.0,
+            subdivisions=4, equal_intervals=False).solve()), case, repeat)
     return rows
 
 
@@ -468,13 +481,15 @@ def markdown(res, figdir=None) -> str:
            "jerk^2 summed over joints (each acceleration step adds step^2 / 2 ms to it, "
            "so a planner without a jerk limit has a J that doubles with the sampling "
            "rate and is infinite in continuous time; jerkocp's is the exact integral of "
-           "its piecewise-constant jerk, at any rate), torque rate by central "
+           "its piecewise-constant jerk, at any rate; the next column samples "
+           f"{FINE:g} times as often, DT / {FINE:g}), torque rate by central "
            "differences of "
            "`pinocchio.rnea` torques. v, a, j over: the largest of |v|/vmax, |a|/amax, "
            "|j|/jmax over samples and joints, minus 1 (negative: under the limit).", ""]
     header = ["planner", "first call", "time", "time / TOPP-RA", "duration [s]",
               "duration / TOPP-RA",
-              "J [rad^2/s^5]", "peak jerk [rad/s^3]", "peak dtau/dt [N m/s]",
+              "J [rad^2/s^5]", f"J at {FINE * 1e-3 / DT:g} kHz", "peak jerk [rad/s^3]",
+              "peak dtau/dt [N m/s]",
               "v over", "a over", "j over"]
     for item in res["cases"]:
         case, rows = item["case"], item["rows"]
@@ -490,7 +505,7 @@ def markdown(res, figdir=None) -> str:
                           fmt_ratio(m["time"] / ref["time"]) if ref else "n/a",
                           f"{m['duration']:.3f}",
                           fmt_ratio(m["duration"] / ref["duration"]) if ref else "n/a",
-                          f"{m['J']:.4g}", f"{m['peak_jerk']:.4g}",
+                          f"{m['J']:.4g}", f"{m['J_fine']:.4g}", f"{m['peak_jerk']:.4g}",
                           f"{m['torque_rate']:.4g}", _pct(m["over_v"]), _pct(m["over_a"]),
                           _pct(m["over_j"])])
         out += [f"### {case['name']} (chord length {case['chord']:.2f} rad)", "",

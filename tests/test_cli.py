@@ -306,3 +306,17 @@ def test_plan_through_waypoints_with_a_time_weight(tmp_path):
     ref = jk.TimeJerkProblem([0, 0.5, 1.2, 1.0], time_weight=2.0,
                              limits=jk.Limits(max_velocity=0.5)).solve()
     np.testing.assert_array_equal(sol.times, ref.times)
+    # on subdivisions, equal intervals between two waypoints unless the file frees them
+    for extra, equal in (("subdivisions: 3\n", True),
+                         ("subdivisions: 3\nequal_intervals: false\n", False)):
+        prob.write_text("waypoints: [0, 0.5, 1.2, 1.0]\ntime_weight: 2.0\n"
+                        "limits: {max_velocity: 0.5}\n" + extra)
+        code, err = main_("plan", prob, "--out", tmp_path / "o.json")
+        assert code == 0, err
+        _, sol = _plan_of(prob)
+        ref = jk.TimeJerkProblem([0, 0.5, 1.2, 1.0], time_weight=2.0, subdivisions=3,
+                                 limits=jk.Limits(max_velocity=0.5),
+                                 equal_intervals=equal).solve()
+        np.testing.assert_array_equal(sol.times, ref.times)
+        spread = np.ptp(np.diff(sol.times).reshape(3, 3), axis=1).max()
+        assert (spread < 1e-9 * sol.duration) == equal

@@ -301,6 +301,14 @@ CASES = [
     Case("smooth-subdivisions-with-time-weight", plan(), r"field `smooth_subdivisions` is "
                                                          r"for the smoothing within `slack`",
          prob("waypoints: [0, 1]\ntime_weight: 1\nsmooth_subdivisions: 8\n")),
+    Case("equal-intervals-without-time-weight", plan(), r"field `equal_intervals` is for "
+                                                        r"`time_weight`",
+         prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nequal_intervals: false\n")),
+    Case("equal-intervals-not-a-bool", plan(), r"field `equal_intervals` must be true or "
+                                               r"false, got 'no'$",
+         prob("waypoints: [0, 1]\ntime_weight: 1\nequal_intervals: no\n")),
+    Case("equal-intervals-without-waypoints", plan(),
+         r"field `equal_intervals` needs `waypoints`$", prob(FREE + "equal_intervals: true\n")),
     Case("waypoints-names-and-a-longer-end-vector", plan(),
          r"`v_start` has 3 joints but `waypoints` has 2\.$",
          prob("waypoints: [[0, 0], [0.5, 0.3]]\nlimits: {max_velocity: 1}\n"

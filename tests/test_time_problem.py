@@ -37,6 +37,59 @@ def test_optimal_against_perturbed_durations(rng):
     assert faster.duration < sol.duration
 
 
+def test_equal_intervals_exact_optimum():
+    """Two waypoints at rest with zero end accelerations on 4 equal intervals: the
+    spline is the grid's jerk-optimal one scaled in time, J = J_1 / T^5 with J_1 that of
+    the unit grid (the closed form), so T* = (5 J_1 / k_T)^(1/6). Freed, the intervals
+    do better."""
+    J1 = jk.JerkProblem(np.linspace(0.0, 1.0, 5), 0.2, 0.8, a_start=0.0,
+                        a_end=0.0).solve(method="linear").jerk_cost
+    for kT in (0.5, 4.0):
+        sol = TimeJerkProblem([0.2, 0.8], time_weight=kT, subdivisions=4, a_start=0.0,
+                              a_end=0.0).solve()
+        T = (5 * J1 / kT) ** (1 / 6)
+        assert sol.duration == pytest.approx(T, rel=1e-7)
+        np.testing.assert_allclose(np.diff(sol.times), T / 4, rtol=1e-9)
+        assert sol.objective == pytest.approx(kT * T + J1 / T**5, rel=1e-9)
+        free = TimeJerkProblem([0.2, 0.8], time_weight=kT, subdivisions=4, a_start=0.0,
+                               a_end=0.0, equal_intervals=False).solve()
+        assert free.objective < sol.objective * (1 - 1e-3)
+        assert np.ptp(np.diff(free.times)) > 0.01 * T
+
+
+def test_equal_intervals_on_both_layouts():
+    """With limits, equal intervals per segment: the small layout (positions inside
+    segments integrated) and the full one (every state a variable, tie rows) reach the
+    same optimum; it meets the limits on a dense sampling, and the free intervals' is
+    lower but close."""
+    wp = np.array([[0.0, 0.0, 0.3], [0.6, -0.4, 0.1], [1.1, 0.2, -0.5], [0.4, 0.9, 0.0],
+                   [0.0, 0.5, 0.6]])
+    lim = Limits(max_velocity=[0.8, 1.0, 0.6], max_acceleration=2.0, max_jerk=10.0)
+
+    def solve(**kw):
+        prob = TimeJerkProblem(wp, time_weight=5.0, limits=lim, subdivisions=3,
+                               a_start=0.0, a_end=0.0, **kw)
+        return prob, prob.solve()
+
+    small, sol = solve()
+    assert small._hidden_layout()
+    full = TimeJerkProblem(wp, time_weight=5.0, limits=lim, subdivisions=3, a_start=0.0,
+                           a_end=0.0)
+    full._full_layout = True
+    ref = full.solve()
+    assert sol.objective == pytest.approx(ref.objective, rel=1e-8)
+    np.testing.assert_allclose(sol.times, ref.times, rtol=1e-6, atol=1e-6 * sol.duration)
+    h = np.diff(sol.times).reshape(4, 3)
+    assert np.ptp(h, axis=1).max() < 1e-9 * sol.duration
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), wp, atol=1e-8)
+    ts = np.linspace(0.0, sol.duration, 40001)
+    for nu, cap in ((1, lim.max_velocity), (2, 2.0)):
+        assert np.all(np.abs(sol.trajectory(ts, nu)) <= np.asarray(cap) * (1 + 1e-6))
+    assert np.abs(sol.trajectory.jerks).max() <= 10.0 * (1 + 1e-6)
+    _, free = solve(equal_intervals=False)
+    assert sol.objective * (1 - 0.05) < free.objective < sol.objective
+
+
 def test_limits_hold_and_slow_the_motion():
     free = TimeJerkProblem(WP, time_weight=50.0).solve()
     lim = Limits(max_velocity=0.5, max_acceleration=1.5, max_jerk=5.0)
@@ -70,6 +123,8 @@ def test_torque_limits_with_a_robot():
     (dict(v_start=[0.0, 0.0, 0.0]), ValueError, "`v_start` has 3 joints"),
     (dict(limits=Limits(max_torque=5.0)), ValueError, "needs a `robot`"),
     (dict(robot=jk.robots.load("ur5")), ValueError, "`robot` has 6 joints"),
+    (dict(equal_intervals="no"), TypeError, "`equal_intervals` must be True or False"),
+    (dict(equal_intervals=1), TypeError, "`equal_intervals` must be True or False"),
 ])
 def test_incorrect_inputs(kwargs, exc, match):
     args = dict(waypoints=WP, time_weight=1.0)

@@ -25,6 +25,7 @@ of the grid and of ``q_start``/``q_end``/``via``, and ``limits``::
     subdivisions: 4                # optional: intervals between two waypoints
     smooth_subdivisions: 12        # optional: intervals of the smoothing within `slack`
     time_weight: 2.0               # optional: min k_T T + J instead of the fastest motion
+    equal_intervals: false         # optional, with time_weight: free interval durations
 
 Without ``time_weight`` it is timed by :func:`jerkocp.time_optimal` (the shortest motion
 that meets the limits, then the smoothest within ``slack``); with it by
@@ -68,7 +69,7 @@ __all__ = ["ProblemError", "ProblemFile", "read_problem", "load_problem", "solve
 PROBLEM_FIELDS = ("times", "duration", "step", "q_start", "q_end", "v_start", "v_end",
                   "a_start", "a_end", "via", "limits", "robot", "joints", "weights",
                   "time_weight", "solver", "solver_options", "waypoints", "slack",
-                  "subdivisions", "smooth_subdivisions")
+                  "subdivisions", "smooth_subdivisions", "equal_intervals")
 #: the fields a path through waypoints does not take (its grid is the solver's)
 _GRID_ONLY = ("times", "duration", "step", "q_start", "q_end", "via", "weights")
 _LIMIT_FIELDS = ("max_velocity", "max_acceleration", "max_jerk", "max_torque",
@@ -533,6 +534,14 @@ def _waypoints(doc):
                 raise ProblemError(f"field `{name}` must be a whole number from 1 to 64, "
                                    f"got {_short(sub)}")
             kw[name] = sub
+    if "equal_intervals" in doc:
+        if doc.get("time_weight") is None:
+            raise ProblemError("field `equal_intervals` is for `time_weight` (time_optimal's "
+                               "intervals between two waypoints are always equal)")
+        if not isinstance(doc["equal_intervals"], bool):
+            raise ProblemError("field `equal_intervals` must be true or false, got "
+                               f"{_short(doc['equal_intervals'])}")
+        kw["equal_intervals"] = doc["equal_intervals"]
     if "smooth_subdivisions" in kw:
         if doc.get("time_weight") is not None:
             raise ProblemError("field `smooth_subdivisions` is for the smoothing within "
@@ -575,7 +584,7 @@ def read_problem(path) -> ProblemFile:
             raise ProblemError("missing field `limits`: a path through waypoints is timed "
                                "as fast as the limits allow (or give `time_weight`)")
     else:
-        for name in ("slack", "subdivisions", "smooth_subdivisions"):
+        for name in ("slack", "subdivisions", "smooth_subdivisions", "equal_intervals"):
             if name in doc:
                 raise ProblemError(f"field `{name}` needs `waypoints`")
         grid = _grid(doc)
