@@ -10,6 +10,7 @@ torque route, the cache of built solvers, the check) is here, once.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass, field
 
@@ -94,12 +95,17 @@ class Refinement:
     samples: tuple
     hull: dict
     nodes: dict = field(default_factory=dict)
+    #: per kind, {pieces: intervals} whose hulls are taken on more pieces than the
+    #: default (:meth:`Formulation.finer_hulls`)
+    fine: dict = field(default_factory=dict)
 
     def key(self):
         parts = [self.samples[0].tobytes(), self.samples[1].tobytes()]
         for tag, sets in ((b"hull", self.hull), (b"nodes", self.nodes)):
             parts += [tag + f":{k}:".encode() + np.asarray(v).tobytes()
                       for k, v in sorted(sets.items())]
+        parts += [b"fine:" + f"{k}:{s}:".encode() + np.asarray(v, dtype=np.int64).tobytes()
+                  for k, groups in sorted(self.fine.items()) for s, v in sorted(groups.items())]
         return hashlib.sha256(b"|".join(parts)).digest()
 
 
@@ -158,15 +164,26 @@ def scale_positions(points, extra=()):
     return c, np.maximum(r, floor)
 
 
+#: the factor by which the hull pieces are refined each time, and the most pieces
+HULL_SPLIT_FACTOR = 4
+MAX_HULL_SPLITS = 256
+
+
 class Formulation:
     """Shared machinery of the problem classes (see the module docstring)."""
 
     timing = FIXED
     method = "nlp"
     default_hull_splits = 1
+    #: how far below its limit (relative: of the limit, or of the range for positions) a
+    #: true position or velocity peak may stay where the conservative hull is at the
+    #: limit, before the solve is repeated on finer hull pieces (:meth:`finer_hulls`)
+    hull_gap = 1e-3
     #: bound the position and velocity hulls only on the intervals where a round finds
     #: them exceeded (long waypoint intervals: most hull rows would never be active)
     lazy_hull = False
+    #: {kind: {pieces: intervals}} of finer hulls to start from (see finer_hulls)
+    _fine_start: dict = {}
 
     # -- set by subclasses ---------------------------------------------------------
     n: int
@@ -356,7 +373,9 @@ class Formulation:
         if self.lazy_hull:
             hull = {k.name: np.zeros(0, dtype=int) for k in self.kinds
                     if type(k).violating_intervals is not LimitKind.violating_intervals}
-        return Refinement(samples, hull)
+        # a retry after a verdict of conservative hulls starts on the finer pieces that
+        # the minimum-time solve found (JerkProblem.solve)
+        return Refinement(samples, hull, fine=dict(self._fine_start))
 
     def refine(self, ref, chk, traj, bad, settings, spread=0.05, last=False):
         """The next round's :class:`Refinement` for the limits named in ``bad``, or
@@ -403,6 +422,47 @@ class Formulation:
             else:
                 return None
         return Refinement((idx, fr), hull, nodes) if added else None
+
+    def finer_hulls(self, ref, traj, settings):
+        """After a solve that meets every limit: the :class:`Refinement` with the
+        position and velocity hulls taken on :data:`HULL_SPLIT_FACTOR` times as many
+        pieces on the intervals where a hull holds the motion back (it is at its limit
+        while the true peak there stays more than :attr:`hull_gap` below it: on long
+        intervals the hull is conservative by up to ``|jerk| h^2 / 8`` per piece, and
+        each factor 4 cuts that 16-fold), at most :data:`MAX_HULL_SPLITS` pieces; else
+        ``None``. Only those intervals: refining every one would multiply the rows
+        where only a few gain."""
+        if settings.max_refinements == 0:
+            return None
+        base = settings.hull_splits or self.default_hull_splits
+        fine, ev, changed = dict(ref.fine), None, False
+        for kind in self.kinds:
+            if not hasattr(kind, "conservative_intervals"):
+                continue
+            hulled = ref.hull.get(kind.name) if self.lazy_hull else np.arange(self.n - 1)
+            if hulled is None or not len(hulled):
+                continue
+            ev = ev or Evaluation(traj)
+            per = np.full(self.n - 1, base)
+            for pieces, ivs in fine.get(kind.name, {}).items():
+                per[np.asarray(ivs, dtype=int)] = pieces
+            grow = []
+            for pieces in np.unique(per[hulled]):
+                if pieces >= MAX_HULL_SPLITS:
+                    continue
+                at = np.asarray(hulled)[per[hulled] == pieces]
+                grow.append(np.intersect1d(
+                    kind.conservative_intervals(ev, int(pieces), self.hull_gap), at))
+            grow = np.concatenate(grow) if grow else np.zeros(0, dtype=int)
+            if not grow.size:
+                continue
+            per[grow] = np.minimum(per[grow] * HULL_SPLIT_FACTOR, MAX_HULL_SPLITS)
+            fine[kind.name] = {int(p): np.flatnonzero(per == p)
+                               for p in np.unique(per) if p != base}
+            changed = True
+        if not changed:
+            return None
+        return dataclasses.replace(ref, fine=fine)
 
     def layout_options(self, spec):
         """The solver spec of the first attempts on this problem's layout (see
@@ -519,6 +579,7 @@ class Formulation:
         tr.dynamics = self._rnea
         tr.torque_samples = ref.samples
         tr.hull_intervals = dict(ref.hull)
+        tr.fine_hulls = {k: dict(v) for k, v in ref.fine.items()}
         tr.hidden_rows = dict(ref.nodes)
         tr.torque_expression = lambda q, v, a: self._torque_expression(tr, q, v, a)
         torque_kind = None

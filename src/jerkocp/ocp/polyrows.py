@@ -151,7 +151,7 @@ class PolyRows:
     @staticmethod
     def _hull_terms(add, tr, block, off, dix):
         """The Bernstein rows of :meth:`Transcription.hull_points`, in its order."""
-        m, K = tr.m, tr.hull_splits
+        m, K = tr.m, int(block.meta.get("splits", tr.hull_splits))
         ivs = np.asarray(block.meta["intervals"], dtype=int)
         nh = ivs.size
         cuts = np.arange(K + 1) / K

@@ -530,9 +530,20 @@ class JerkProblem(Formulation):
         try:
             return solve_checked(self, spec, settings)
         except InfeasibleError as exc:
-            if exc.min_duration is None:
-                self._raise_if_too_short(spec, settings, exc)
-            raise
+            if exc.min_duration is not None:
+                raise
+            fine = self._raise_if_too_short(spec, settings, exc)
+            if not fine:
+                raise
+            # the grid is long enough with finer hull pieces where the minimum-time solve
+            # refined them (finer_hulls): the verdict was the conservative hulls'
+            self._fine_start = fine
+            try:
+                return solve_checked(self, spec, settings)
+            except InfeasibleError:
+                raise exc from None
+            finally:
+                del self._fine_start
 
     # ------------------------------------------------------------------ minimum duration
     def _duration_matters(self):
@@ -559,7 +570,8 @@ class JerkProblem(Formulation):
     def _raise_if_too_short(self, spec, settings, cause=None):
         """Raise ``InfeasibleError`` with ``min_duration`` when the grid is shorter than
         the minimum duration (or without, when no duration will do); return when the
-        duration is long enough, or the minimum could not be certified (the minimum-time
+        duration is long enough (the finer hulls of the minimum-time solve's last round,
+        :meth:`finer_hulls`), or ``None`` when the minimum could not be certified (the minimum-time
         solve stopped early: the caller goes on with the problem itself)."""
         T = self._span()
         # the question is the problem's, not this solve's sampling: at least the default
@@ -573,8 +585,9 @@ class JerkProblem(Formulation):
         # (then the problem's own verdict stands, without min_duration)
         if any(k.needs_robot for k in self.kinds):
             spec = spec.with_defaults(max_iter=MIN_DURATION_ITERATIONS)
+        mindur = MinDuration(self)
         try:
-            T_min = MinDuration(self).solve(spec, settings)
+            T_min = mindur.solve(spec, settings)
         except InfeasibleError as exc:
             raise InfeasibleError(
                 "the limits admit no trajectory through these boundary values and via "
@@ -588,6 +601,7 @@ class JerkProblem(Formulation):
                 f"{why}the limits need at least {T_min:.6g} s (the grid spans {T:.6g} s)",
                 status=None if cause is None else cause.status,
                 min_duration=T_min) from None
+        return mindur.fine_hulls_used
 
 
 #: the iteration cap of the minimum-time solve behind an infeasible fixed duration with
@@ -605,6 +619,10 @@ class MinDuration(JerkProblem):
         self.time_weight = None
         self._base = None
         self._tg_cache = None
+
+    #: the minimum duration is asked within 1e-4: its hulls are refined until no true
+    #: peak stays more than 1e-5 below a limit where a hull holds the motion back
+    hull_gap = 1e-5
 
     def _structure(self):
         return super()._structure() + ("min-duration",)
@@ -626,13 +644,20 @@ class MinDuration(JerkProblem):
         the solver finds another path."""
         if self._tg_cache is not None:
             return self._tg_cache
-        from .check import check
+        from .check import Evaluation, check
 
         T = self._span() * self._stretch(self._span())
 
         def holds(T):
+            # the true peaks, and the hull rows of the first solve (conservative on long
+            # intervals: a start that meets the limits but not its hulls sent Ipopt's
+            # minimum time to 7.7e9 s on a 3-interval grid whose minimum is 3.75 s)
             s = self._closed_form(T)
-            return s is not None and not check(s, self.kinds, self.m, self._dynamics).violations()
+            if s is None or check(s, self.kinds, self.m, self._dynamics).violations():
+                return False
+            ev = Evaluation(s)
+            return all(kind.hull_holds(ev, self.default_hull_splits) for kind in self.kinds
+                       if hasattr(kind, "hull_holds"))
 
         if not holds(T) and not holds(T * 1e4):
             self._tg_cache = T

@@ -44,7 +44,11 @@ class SolveSettings:
         uses the true limit.
     hull_splits : int or None
         Pieces per interval of the Bernstein bounds of velocity and position (``None``:
-        the problem's default, 1 on a grid, 2 through waypoints).
+        the problem's default, 1 on a grid, ``ceil(4 / subdivisions)`` through
+        waypoints). Where a hull then holds the motion back (at its limit while the
+        true peak stays below it), that interval's hull is refined 4-fold and the
+        problem solved again, up to 256 pieces (unless ``max_refinements=0``; see
+        docs/theory.md, "Guarantees, per limit kind").
     warm_start : bool
         Start from the closed-form optimum (or the problem's first guess).
     verbose : bool
@@ -310,7 +314,15 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         traj = problem.decode(built, numbers, x)
         chk = problem.check(built, numbers, x, traj, settings)
         bad = chk.violations(RTOL)
+        finer = None if bad else problem.finer_hulls(ref, traj, settings)
+        if finer is not None:
+            # every limit met, but a hull held the motion back: again with finer pieces
+            # there, from this result
+            ref = finer
+            x0 = problem.restart(built, numbers, x, chk)
+            continue
         if not bad:
+            problem.fine_hulls_used = ref.fine
             sol = problem.solution(traj, chk, res, stats, status, rounds, elapsed,
                                    built_time, spec, method, numbers)
             return dataclasses.replace(sol, iterations=iterations)

@@ -201,6 +201,8 @@ class Transcription:
         self._step, self._at = _interval_functions(m)
         self.blocks: list[Block] = []
         self.hull_intervals: dict = {}
+        #: per kind, {pieces: intervals} bounded on more pieces than hull_splits
+        self.fine_hulls: dict = {}
         self.hidden_rows: dict = {}  # kind -> hidden nodes whose positions it bounds
         self.var_bounds: list = []  # (kind, tag, index array (m, K), order)
 
@@ -307,12 +309,12 @@ class Transcription:
         m = self.m
         return z[:m, :], z[m:2 * m, :], z[2 * m:, :]
 
-    def hull_points(self, order, intervals=None):
+    def hull_points(self, order, intervals=None, splits=None):
         """Bernstein coefficients bounding position (``order=0``) or velocity (1) on
-        ``hull_splits`` pieces of each of ``intervals`` (default: all), beyond the node
-        values: bounding these and the nodes bounds the curve for all t (convex-hull
-        property). An (m, K) expression."""
-        k = self.hull_splits
+        ``splits`` (default ``hull_splits``) pieces of each of ``intervals`` (default:
+        all), beyond the node values: bounding these and the nodes bounds the curve for
+        all t (convex-hull property). An (m, K) expression."""
+        k = int(splits or self.hull_splits)
         ivs = np.arange(self.n - 1) if intervals is None else np.asarray(intervals, dtype=int)
         ni = ivs.size
         if ni == 0:
@@ -385,15 +387,25 @@ class Transcription:
 
     def bound_hull(self, kind, order):
         """Bound the kind's hull points (on the intervals of ``hull_intervals[kind]``,
-        every interval when absent)."""
+        every interval when absent), on ``hull_splits`` pieces each, or on more where
+        ``fine_hulls[kind]`` (pieces: intervals) says so."""
         intervals = self.hull_intervals.get(kind)
         if intervals is not None and len(intervals) == 0:
             return
-        expr = self.hull_points(order, intervals)
-        if self.timing == SCALED and order:
-            expr = expr / self.s**order
+        fine = sorted(self.fine_hulls.get(kind, {}).items())
         ivs = np.arange(self.n - 1) if intervals is None else np.asarray(intervals, dtype=int)
-        self.add_block(kind, "hull", expr, order, intervals=ivs, hull_order=order)
+        if fine:
+            ivs = np.setdiff1d(ivs, np.concatenate([np.asarray(v, dtype=int) for _, v in fine]))
+        for splits, group in [(self.hull_splits, ivs)] + fine:
+            group = np.asarray(group, dtype=int)
+            if not group.size:
+                continue
+            expr = self.hull_points(order, None if intervals is None and not fine else group,
+                                    splits)
+            if self.timing == SCALED and order:
+                expr = expr / self.s**order
+            self.add_block(kind, "hull", expr, order, intervals=group, hull_order=order,
+                           splits=int(splits))
 
     def tie_durations(self, k):
         """Make the ``k`` intervals of every segment (``k`` consecutive intervals) equally

@@ -76,6 +76,31 @@ class PositionLimit(LimitKind):
         positions that are not variables (bounded by rows, lazily)."""
         return np.flatnonzero(self._outside(ev.node_values(0), rtol).any(axis=1))
 
+    def hull_holds(self, ev, splits):
+        """Whether the hull rows on ``splits`` pieces per interval hold."""
+        pts = ev.hull_control_points(0, splits)
+        return not bool(self._outside(np.concatenate([pts.min(axis=-1), pts.max(axis=-1)]),
+                                      1e-9).any())
+
+    def conservative_intervals(self, ev, splits, gap):
+        """Intervals whose hull on ``splits`` pieces reaches a limit (within 1e-6 of
+        the range) while the true extremum on that side stays more than ``gap`` of the
+        range inside it (see :meth:`VelocityLimit.conservative_intervals`)."""
+        pts = ev.hull_control_points(0, splits)
+        ends = np.stack([ev.node_values(0)[:-1], ev.node_values(0)[1:]], axis=-1)
+        inner = ev.interior_extrema_position()
+        ni = inner.shape[0] // 2
+        true = np.concatenate([ends, inner[:ni, :, None], inner[ni:, :, None]], axis=-1)
+        span = np.where(np.isfinite(self.hi - self.lo), self.hi - self.lo,
+                        np.maximum(np.maximum(np.abs(self.lo), np.abs(self.hi)), 1.0))
+        span = np.where(np.isfinite(span), span, 1.0)
+        with np.errstate(invalid="ignore"):
+            top = ((pts.max(axis=-1) >= self.hi - 1e-6 * span)
+                   & (np.nanmax(true, axis=-1) < self.hi - gap * span))
+            low = ((pts.min(axis=-1) <= self.lo + 1e-6 * span)
+                   & (np.nanmin(true, axis=-1) > self.lo + gap * span))
+        return np.flatnonzero((top | low).any(axis=1))
+
     def peaks(self, ev):
         q_all = np.concatenate([ev.node_values(0), ev.interior_extrema_position()], axis=0)
         lo_peak = np.nanmin(q_all, axis=0)

@@ -55,6 +55,23 @@ class VelocityLimit(MagnitudeKind):
             bad = np.nan_to_num(v) > self.limit * (1 + rtol)
         return np.flatnonzero(bad.any(axis=1))
 
+    def hull_holds(self, ev, splits):
+        """Whether the hull rows on ``splits`` pieces per interval hold."""
+        hull = np.abs(ev.hull_control_points(1, splits)).max(axis=(0, 2))
+        return bool(np.all(hull <= self.limit * (1 + 1e-9)))
+
+    def conservative_intervals(self, ev, splits, gap):
+        """Intervals whose hull on ``splits`` pieces is at the limit (within 1e-6 of
+        it) while the true peak stays more than ``gap`` (relative) below it: there the
+        hull, not the limit, holds the motion back."""
+        hull = np.abs(ev.hull_control_points(1, splits)).max(axis=-1)
+        true = np.fmax(np.maximum(np.abs(ev.node_values(1)[:-1]),
+                                  np.abs(ev.node_values(1)[1:])),
+                       np.abs(ev.interior_extrema_velocity()))
+        with np.errstate(invalid="ignore"):
+            held = (hull >= self.limit * (1 - 1e-6)) & (true < self.limit * (1 - gap))
+        return np.flatnonzero(held.any(axis=1))
+
     def peaks(self, ev):
         v = np.concatenate([ev.node_values(1), ev.interior_extrema_velocity()], axis=0)
         peak = np.nanmax(np.abs(v), axis=0)

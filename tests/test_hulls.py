@@ -1,0 +1,94 @@
+"""The position and velocity hulls, conservative on long intervals, are refined where
+they hold the motion back (Formulation.finer_hulls): no false verdict of infeasibility,
+a minimum duration at the true peaks, the shortest motion and the optimal jerk on
+coarse grids."""
+
+import numpy as np
+import pytest
+
+import jerkocp as jk
+
+Q0, Q1 = -0.1757786841969012, 1.6001511422853196
+VMAX, AMAX = 1.0655578958893324, 4.142314238170937
+LIM = jk.Limits(max_velocity=VMAX, max_acceleration=AMAX)
+
+
+def true_peak_velocity(traj):
+    """max |v| per joint from the coefficients: nodes and each interval's vertex."""
+    c = traj.c if traj.c.ndim == 3 else traj.c[..., None]
+    h = np.diff(traj.x)[:, None]
+    v = lambda t: (3 * c[0] * t + 2 * c[1]) * t + c[2]  # noqa: E731
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.clip(np.nan_to_num(-c[1] / (3 * c[0])), 0.0, h)
+    return np.max([np.abs(v(0 * h)).max(0), np.abs(v(h)).max(0), np.abs(v(tau)).max(0)], 0)
+
+
+def unique_spline(T):
+    """At rest with zero end accelerations, the spline on 3 equal intervals through
+    Q0, Q1 is unique (2 free inner positions, 2 conditions): the closed form's."""
+    return jk.JerkProblem(np.linspace(0.0, T, 4), Q0, Q1, a_start=0.0,
+                          a_end=0.0).solve(method="linear")
+
+
+def test_a_long_enough_coarse_grid_is_not_reported_infeasible():
+    """On one hull piece per interval this grid was "infeasible, needs at least 5 s" at
+    4 s, where the only spline on it meets the velocity limit at 0.94 of it."""
+    ref = unique_spline(4.0)
+    assert true_peak_velocity(ref.trajectory)[0] < 0.95 * VMAX
+    sol = jk.JerkProblem(np.linspace(0.0, 4.0, 4), Q0, Q1, limits=LIM, a_start=0.0,
+                         a_end=0.0).solve()
+    assert sol.jerk_cost == pytest.approx(ref.jerk_cost, rel=1e-8)
+    ts = np.linspace(0.0, 4.0, 20011)
+    assert np.abs(sol.trajectory(ts, 1)).max() <= VMAX * (1 + 1e-6)
+
+
+def test_min_duration_of_a_coarse_grid_at_the_true_peak():
+    """The spline scales with the grid: its peak velocity is p(4) 4 / T, so the minimum
+    duration is exactly 4 p(4) / vmax (3.75 s; one hull piece per interval gave 5 s)."""
+    exact = 4.0 * true_peak_velocity(unique_spline(4.0).trajectory)[0] / VMAX
+    with pytest.raises(jk.InfeasibleError) as info:
+        jk.JerkProblem(np.linspace(0.0, 3.0, 4), Q0, Q1, limits=LIM, a_start=0.0,
+                       a_end=0.0).solve()
+    assert info.value.min_duration == pytest.approx(exact, rel=1e-4)
+    longer = jk.JerkProblem(np.linspace(0.0, exact * (1 + 2e-4), 4), Q0, Q1, limits=LIM,
+                            a_start=0.0, a_end=0.0).solve()
+    assert true_peak_velocity(longer.trajectory)[0] <= VMAX * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_time_optimal_is_not_held_back_by_its_hulls(k):
+    """Velocity limit only, free end accelerations: on one hull piece the returned motion
+    had no limit active (peaks 0.958 and 0.982 of it, 3.4 % too slow with k = 1). Now
+    the velocity limit binds (within the hull gap, 1e-3) and no uniform speed-up of
+    the result meets the limit."""
+    rng = np.random.default_rng(2)
+    W = np.cumsum(rng.normal(size=(4, 2)), axis=0)
+    lim = jk.Limits(max_velocity=1.0)
+    sol = jk.time_optimal(W, limits=lim, subdivisions=k, a_start=None, a_end=None)
+    peak = true_peak_velocity(sol.trajectory)
+    assert peak.max() <= 1.0 + 1e-6
+    assert peak.max() >= 1.0 - 1e-3
+    np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), W, atol=1e-8)
+    assert sol.duration < {1: 6.995, 2: 6.40}[k]  # 7.229 and 6.457 on one piece
+
+
+def test_time_jerk_problem_reaches_its_optimum_under_a_velocity_limit():
+    """The same path with a price on time: no longer stopped by the hull (its objective
+    was 3.4 % above the one on finer pieces); a slightly faster copy of the motion
+    breaks the limit."""
+    rng = np.random.default_rng(2)
+    W = np.cumsum(rng.normal(size=(4, 2)), axis=0)
+    sol = jk.TimeJerkProblem(W, time_weight=1000.0, limits=jk.Limits(max_velocity=1.0),
+                             subdivisions=1).solve()
+    assert true_peak_velocity(sol.trajectory).max() >= 1.0 - 1e-3
+    assert sol.objective < 7000.0  # 7243.25 on one piece, 6995.8 on 16
+
+
+def test_fine_hulls_only_where_they_hold_the_motion_back():
+    """A 101-node velocity-limited grid: its hulls hug the curve (the jerk is small on
+    short intervals), so nothing is refined and the NLP keeps its size."""
+    t = np.linspace(0.0, 2.0, 101)
+    prob = jk.JerkProblem(t, np.zeros(3), [0.5, 1.0, 1.5], limits=jk.Limits(max_velocity=0.9))
+    sol = prob.solve()
+    assert prob.fine_hulls_used == {}
+    assert true_peak_velocity(sol.trajectory).max() == pytest.approx(0.9, rel=1e-6)
