@@ -244,7 +244,7 @@ CASES = [
                                 r"got a string$", prob("times: [0, 1]\nq_start: yes\nq_end: 1\n")),
     Case("q-end-a-boolean", plan(), r"field `q_end` must be a number .*got a boolean$",
          prob("times: [0, 1]\nq_start: 0\nq_end: true\n")),
-    Case("q-end-empty", plan(), r"field `q_end` must be a number .*got a list$",
+    Case("q-end-empty", plan(), r"field `q_end` must be a number .*got an empty list$",
          prob("times: [0, 1]\nq_start: 0\nq_end: []\n")),
     Case("q-end-joint-count", plan(), r"`q_end` has 3 joints but `q_start` has 2",
          prob("times: [0, 1, 2]\nq_start: [0, 0]\nq_end: [1, 1, 1]\n")),
@@ -301,6 +301,12 @@ CASES = [
     Case("smooth-subdivisions-with-time-weight", plan(), r"field `smooth_subdivisions` is "
                                                          r"for the smoothing within `slack`",
          prob("waypoints: [0, 1]\ntime_weight: 1\nsmooth_subdivisions: 8\n")),
+    Case("waypoints-a-word-entry", plan(), r"field `waypoints\[0\]\[1\]` must be a number, "
+                                           r"got a string \('a'\)$",
+         prob("waypoints: [[0.0, a], [0.5, 1]]\nlimits: {max_velocity: 1}\n")),
+    Case("waypoints-just-one", plan(), r"field `waypoints` must be a list of at least two "
+                                       r"waypoints, got a list of 1$",
+         prob("waypoints: [[0.0, 0.0]]\nlimits: {max_velocity: 1}\n")),
     Case("equal-intervals-without-time-weight", plan(), r"field `equal_intervals` is for "
                                                         r"`time_weight`",
          prob("waypoints: [0, 1]\nlimits: {max_velocity: 1}\nequal_intervals: false\n")),

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+import jerkocp as jk
 from jerkocp import ClampedCubicSpline, JerkPlanner, minimize_jerk, minimize_jerk_dense
 
 from conftest import assert_c2, random_grid
@@ -134,6 +135,17 @@ def test_via_points_hit_anywhere(rng):
     tv = 1.234
     same = minimize_jerk(t, [0.0, 0.0], [1.0, 1.0], via=[(tv, free(tv))])
     np.testing.assert_allclose(same.jerk_cost, free.jerk_cost, rtol=1e-10)
+
+
+@pytest.mark.parametrize("empty", [[], (), np.zeros((0, 2))])
+def test_an_empty_via_is_none(empty):
+    """``via=[]`` is no via point (it had been an IndexError from deep inside)."""
+    t = np.linspace(0.0, 2.0, 11)
+    ref = minimize_jerk(t, 0.2, 0.8)
+    got = minimize_jerk(t, 0.2, 0.8, via=empty)
+    np.testing.assert_array_equal(got.c, ref.c)
+    sol = jk.JerkProblem(t, 0.2, 0.8, via=empty).solve()
+    assert sol.jerk_cost == pytest.approx(float(ref.jerk_cost), rel=1e-8)
 
 
 def test_via_point_whose_time_rounds_to_the_end():

@@ -248,7 +248,8 @@ def _spline_from_projection(t, proj, a1, u, q1, v1, scalar):
 
 
 def _as_via(via, t, n_dof):
-    """Validate ``via``: a sequence of (time, position) with time strictly inside the span."""
+    """Validate ``via``: a sequence of (time, position) with time strictly inside the span
+    (an empty one is none)."""
     if via is None:
         return (), None
     try:
@@ -275,6 +276,8 @@ def _as_via(via, t, n_dof):
         qs.append(next(iter(qv.values.values())))
     if len(set(times)) != len(times):
         raise ValueError("`via` times must be distinct.")
+    if not times:  # an empty sequence: no via points, as None
+        return (), None
     return tuple(times), np.array(qs)
 
 

@@ -300,8 +300,12 @@ def _number_or_list(doc, name, required=False, allow_null=True, allow_inf=False,
         return _float(val, full, allow_inf)
     if isinstance(val, list) and val and all(_is_number(x) for x in val):
         return np.array([_float(x, f"{full}[{k}]", allow_inf) for k, x in enumerate(val)])
+    if isinstance(val, list) and val:  # name the entry that is not a number
+        k = next(k for k, x in enumerate(val) if not _is_number(x))
+        raise ProblemError(f"field `{full}[{k}]` must be a number, got {_kind(val[k])} "
+                           f"({_short(val[k])})")
     raise ProblemError(f"field `{full}` must be a number or a list of numbers, "
-                       f"got {_kind(val)}")
+                       f"got {_kind(val) if val != [] else 'an empty list'}")
 
 
 def _positive(doc, name):
@@ -504,17 +508,22 @@ def _waypoints(doc):
                            "the ends of a path through waypoints are its waypoints)")
     wp = doc["waypoints"]
     if not isinstance(wp, list) or len(wp) < 2:
+        got = f"a list of {len(wp)}" if isinstance(wp, list) else _kind(wp)
         raise ProblemError(f"field `waypoints` must be a list of at least two waypoints, "
-                           f"got {_kind(wp)}")
+                           f"got {got}")
     rows = []
     for k, row in enumerate(wp):
         if _is_number(row):
             rows.append([_float(row, f"waypoints[{k}]")])
         elif isinstance(row, list) and row and all(_is_number(x) for x in row):
             rows.append([_float(x, f"waypoints[{k}][{j}]") for j, x in enumerate(row)])
+        elif isinstance(row, list) and row:
+            j = next(j for j, x in enumerate(row) if not _is_number(x))
+            raise ProblemError(f"field `waypoints[{k}][{j}]` must be a number, got "
+                               f"{_kind(row[j])} ({_short(row[j])})")
         else:
             raise ProblemError(f"field `waypoints[{k}]` must be a number or a list of "
-                               f"numbers, got {_kind(row)}")
+                               f"numbers, got {_kind(row) if row != [] else 'an empty list'}")
     if len({len(r) for r in rows}) != 1:
         raise ProblemError("field `waypoints`: every waypoint must have the same number "
                            "of joints")
