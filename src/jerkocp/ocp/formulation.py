@@ -421,7 +421,7 @@ class Formulation:
                 added = True
             else:
                 return None
-        return Refinement((idx, fr), hull, nodes) if added else None
+        return Refinement((idx, fr), hull, nodes, ref.fine) if added else None
 
     def finer_hulls(self, ref, traj, settings):
         """After a solve that meets every limit: the :class:`Refinement` with the

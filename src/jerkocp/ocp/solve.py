@@ -245,6 +245,11 @@ def with_hint(problem, spec, exc):
                        f"{problem._more_freedom()}", status=exc.status, stats=exc.stats)
 
 
+#: the most solves on finer hull pieces after one that met every limit (each refines
+#: where a hull still holds the motion back: Formulation.finer_hulls)
+MAX_FINER_ROUNDS = 6
+
+
 def solve_checked(problem, spec, settings, *, method="nlp"):
     """Solve ``problem`` (a :class:`~jerkocp.ocp.formulation.Formulation`), check the
     result's true peaks, and while only torque is exceeded (at most
@@ -258,7 +263,7 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
     ref = problem.initial_refinement(settings)
     x0 = None
     elapsed = built_time = 0.0
-    rounds = 0
+    rounds = finer_rounds = 0
     tried = set()  # the barrier strategies of the attempts so far
     iterations = None  # of every solver call: rounds and retries
     while True:
@@ -314,12 +319,14 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         traj = problem.decode(built, numbers, x)
         chk = problem.check(built, numbers, x, traj, settings)
         bad = chk.violations(RTOL)
-        finer = None if bad else problem.finer_hulls(ref, traj, settings)
+        finer = (None if bad or finer_rounds >= MAX_FINER_ROUNDS
+                 else problem.finer_hulls(ref, traj, settings))
         if finer is not None:
             # every limit met, but a hull held the motion back: again with finer pieces
             # there, from this result
             ref = finer
             x0 = problem.restart(built, numbers, x, chk)
+            finer_rounds += 1
             continue
         if not bad:
             problem.fine_hulls_used = ref.fine
