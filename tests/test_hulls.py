@@ -69,7 +69,7 @@ def test_time_optimal_is_not_held_back_by_its_hulls(k):
     assert peak.max() <= 1.0 + 1e-6
     assert peak.max() >= 1.0 - 1e-3
     np.testing.assert_allclose(sol.trajectory(sol.waypoint_times), W, atol=1e-8)
-    assert sol.duration < {1: 6.995, 2: 6.40}[k]  # 7.229 and 6.457 on one piece
+    assert sol.duration < {1: 6.995, 2: 6.43}[k]  # 7.229 and 6.457 on one piece
 
 
 def test_time_jerk_problem_reaches_its_optimum_under_a_velocity_limit():
@@ -92,3 +92,61 @@ def test_fine_hulls_only_where_they_hold_the_motion_back():
     sol = prob.solve()
     assert prob.fine_hulls_used == {}
     assert true_peak_velocity(sol.trajectory).max() == pytest.approx(0.9, rel=1e-6)
+
+
+def test_min_duration_on_a_velocity_plateau():
+    """Five equal intervals, 0 -> 1 at rest with zero end accelerations, velocity limit 1:
+    on one piece per interval the minimum-time solve settles on a plateau at the limit,
+    where no hull is above the curve, at 1.6667 s; the true minimum (an LP with cutting
+    planes at the true peaks, a helper's oracle) is 1.636271 s. Whatever the span of the
+    grid given, and at every scale of the move."""
+    shape = np.linspace(0.0, 1.0, 6)
+    lim = jk.Limits(max_velocity=1.0)
+    for span in (1.0, 1.64, 10.0):
+        got = jk.JerkProblem(shape * span, 0.0, 1.0, limits=lim, a_start=0.0,
+                             a_end=0.0).min_duration()
+        assert got == pytest.approx(1.636271, rel=2e-5)
+    for span in (1e-4, 7.3, 100.0):  # 0 -> 1e-4 rad: from grids up to 6e5 times too long
+        got = jk.JerkProblem(shape * span, 0.0, 1e-4, limits=lim, a_start=0.0,
+                             a_end=0.0).min_duration()
+        assert got == pytest.approx(1.636271e-4, rel=2e-5)
+    sol = jk.JerkProblem(shape * 1.64, 0.0, 1.0, limits=lim, a_start=0.0, a_end=0.0).solve()
+    assert true_peak_velocity(sol.trajectory)[0] <= 1.0 + 1e-6
+
+
+VIA_T = np.array([0.0, 0.31322377895933157, 0.6116686286819406, 0.9256604314073276, 1.0])
+VIA_Q = (-0.869691605259785, 0.41066740917890754)
+VIA_P = (-1.0034625344632089, 1.0123445706951089)
+VIA = [(0.40909208159800525, 0.8785736414916849)]  # 7 % of the range below the limit
+
+
+def test_a_via_point_near_a_position_limit_is_not_infeasible():
+    """Position limits only: on one piece per interval the hulls left no room for the via
+    point ("infeasible"); a spline meeting every limit exists (a helper's witness, J
+    within 1e-5 of 25128.1). Solved now, the positions within the limits at 40001
+    samples."""
+    lim = jk.Limits(min_position=VIA_P[0], max_position=VIA_P[1])
+    sol = jk.JerkProblem(VIA_T, *VIA_Q, limits=lim, via=VIA).solve()
+    assert float(np.sum(sol.jerk_cost)) == pytest.approx(25128.1, rel=1e-3)
+    q = sol.trajectory(np.linspace(0.0, 1.0, 40001))
+    assert VIA_P[0] - 1e-9 <= q.min() and q.max() <= VIA_P[1] + 1e-9
+    assert float(np.ravel(sol.trajectory(VIA[0][0]))[0]) == pytest.approx(VIA[0][1], abs=1e-8)
+
+
+@pytest.mark.parametrize("amax, exact", [(None, 14.5653), (True, 28.6166)])
+def test_min_duration_with_a_via_point_near_a_position_limit(amax, exact):
+    """The same path timed (velocity, position and sometimes acceleration limits): the
+    minimum duration by a helper's LP oracle; jerkocp's had diverged (Diverging_Iterates)
+    with the acceleration limit, and a grid above the minimum was "infeasible"."""
+    q0, q1 = VIA_Q
+    kw = dict(max_velocity=0.40488170139339147, min_position=VIA_P[0],
+              max_position=VIA_P[1])
+    if amax:
+        kw["max_acceleration"] = 0.06788468867277826
+    lim = jk.Limits(**kw)
+    T = 1.5 * exact
+    prob = jk.JerkProblem(VIA_T * T, q0, q1, limits=lim, via=[(VIA[0][0] * T, VIA[0][1])])
+    assert prob.min_duration() == pytest.approx(exact, rel=1e-4)
+    sol = prob.solve()
+    q = sol.trajectory(np.linspace(0.0, T, 40001))
+    assert VIA_P[0] - 1e-9 <= q.min() and q.max() <= VIA_P[1] + 1e-9

@@ -97,7 +97,8 @@ class Evaluation:
         """The Bernstein control points of the ``nu``-th derivative (0: position, a
         cubic; 1: velocity, a quadratic) on ``splits`` equal pieces of every interval,
         shape (n - 1, m, K): the values the hull rows bound (each piece's values lie
-        within their range)."""
+        within their range), the node values first (``[..., :2]``), then the inner
+        ones."""
         c, h = self.c, self.h[..., None]
         f = np.arange(splits + 1) / splits
         t = h * f  # (n - 1, 1, splits + 1)
@@ -106,10 +107,10 @@ class Evaluation:
         if nu == 1:
             v = (3 * c0 * t + 2 * c1) * t + c2
             mid = v[..., :-1] + (6 * c0 * t[..., :-1] + 2 * c1) * dt / 2
-            return np.concatenate([v, mid], axis=-1)
+            return np.concatenate([v[..., [0, -1]], v[..., 1:-1], mid], axis=-1)
         q = ((c0 * t + c1) * t + c2) * t + c3
         v = (3 * c0 * t + 2 * c1) * t + c2
-        return np.concatenate([q, q[..., :-1] + v[..., :-1] * dt / 3,
+        return np.concatenate([q[..., [0, -1]], q[..., 1:-1], q[..., :-1] + v[..., :-1] * dt / 3,
                                q[..., 1:] - v[..., 1:] * dt / 3], axis=-1)
 
     # -- torque ----------------------------------------------------------------------

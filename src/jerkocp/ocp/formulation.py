@@ -175,10 +175,17 @@ class Formulation:
     timing = FIXED
     method = "nlp"
     default_hull_splits = 1
-    #: how far below its limit (relative: of the limit, or of the range for positions) a
-    #: true position or velocity peak may stay where the conservative hull is at the
-    #: limit, before the solve is repeated on finer hull pieces (:meth:`finer_hulls`)
+    #: how far below its limit a true position or velocity peak may stay where its hull
+    #: is at the limit (relative: of the limit, or of the range for positions), and the
+    #: relative gain of the objective below which a solve on finer hull pieces is the
+    #: last one (:meth:`finer_hulls`)
     hull_gap = 1e-3
+    #: refine every interval whose inner hull coefficients reach a limit, not only those
+    #: whose true peak stays below it (the minimum-time solve behind min_duration: on a
+    #: plateau at the velocity limit the other test sees no gap, and the minimum of 5
+    #: equal intervals came out 1.9 % long; elsewhere it would cost a solve wherever a
+    #: velocity limit binds, 2-4x the time on the tests' binding cases for < 0.1 %)
+    hull_refine_bound = False
     #: bound the position and velocity hulls only on the intervals where a round finds
     #: them exceeded (long waypoint intervals: most hull rows would never be active)
     lazy_hull = False
@@ -426,18 +433,22 @@ class Formulation:
     def finer_hulls(self, ref, traj, settings):
         """After a solve that meets every limit: the :class:`Refinement` with the
         position and velocity hulls taken on :data:`HULL_SPLIT_FACTOR` times as many
-        pieces on the intervals where a hull holds the motion back (it is at its limit
-        while the true peak there stays more than :attr:`hull_gap` below it: on long
-        intervals the hull is conservative by up to ``|jerk| h^2 / 8`` per piece, and
-        each factor 4 cuts that 16-fold), at most :data:`MAX_HULL_SPLITS` pieces; else
-        ``None``. Only those intervals: refining every one would multiply the rows
-        where only a few gain."""
-        if settings.max_refinements == 0:
-            return None
+        pieces on the intervals where a hull holds the motion back (on long intervals
+        the hull is conservative by up to ``|jerk| h^2 / 8`` per piece, and each factor
+        4 cuts that 16-fold), at most :data:`MAX_HULL_SPLITS` pieces; else ``None``.
+        Held back: the hull is at its limit while the true peak there stays more than
+        :attr:`hull_gap` below it; with :attr:`hull_refine_bound`, wherever a hull
+        coefficient inside an interval is at its limit (also where the curve touches
+        the limit: a plateau at the limit is what the hull allows, not always what the
+        limit needs). Only those intervals: refining every one would multiply the rows
+        where none binds. The caller stops once a round gains less than
+        :attr:`hull_gap` of the objective."""
+        if settings.max_refinements == 0 or any(k.needs_robot for k in self.kinds):
+            return None  # (with torque limits each solve costs several: not refined)
         base = settings.hull_splits or self.default_hull_splits
         fine, ev, changed = dict(ref.fine), None, False
         for kind in self.kinds:
-            if not hasattr(kind, "conservative_intervals"):
+            if not hasattr(kind, "hull_bound_intervals"):
                 continue
             hulled = ref.hull.get(kind.name) if self.lazy_hull else np.arange(self.n - 1)
             if hulled is None or not len(hulled):
@@ -451,8 +462,9 @@ class Formulation:
                 if pieces >= MAX_HULL_SPLITS:
                     continue
                 at = np.asarray(hulled)[per[hulled] == pieces]
-                grow.append(np.intersect1d(
-                    kind.conservative_intervals(ev, int(pieces), self.hull_gap), at))
+                held = (kind.hull_bound_intervals(ev, int(pieces)) if self.hull_refine_bound
+                        else kind.conservative_intervals(ev, int(pieces), self.hull_gap))
+                grow.append(np.intersect1d(held, at))
             grow = np.concatenate(grow) if grow else np.zeros(0, dtype=int)
             if not grow.size:
                 continue

@@ -73,6 +73,12 @@ class JerkProblem(Formulation):
     True
     """
 
+    #: on a fixed grid a hull is refined only where it holds a peak 1 % or more below
+    #: its limit, and while that gains 1 % of J: each refinement builds another NLP,
+    #: which on the property tests' small random problems cost more than their solves
+    #: (9x their time at 1e-3), for J lower by less than 1e-3 but in a few
+    hull_gap = 1e-2
+
     def __init__(self, times, q_start, q_end, v_start=0.0, v_end=0.0, *, limits=None,
                  robot=None, a_start=None, a_end=None, via=None, weights=None,
                  time_weight=None, **deprecated):
@@ -518,7 +524,12 @@ class JerkProblem(Formulation):
                              "solver='ipopt'.")
         if self.timing != FIXED or not self._duration_matters():
             self.precheck()
-            return solve_checked(self, spec, settings)
+            try:
+                return solve_checked(self, spec, settings)
+            except InfeasibleError as exc:
+                if self.timing != FIXED:
+                    raise
+                return self._on_finer_hulls(spec, settings, exc)
         self.precheck_untimed()
         try:
             self.precheck()  # the checks that depend on the duration (average speeds)
@@ -533,17 +544,39 @@ class JerkProblem(Formulation):
             if exc.min_duration is not None:
                 raise
             fine = self._raise_if_too_short(spec, settings, exc)
-            if not fine:
-                raise
-            # the grid is long enough with finer hull pieces where the minimum-time solve
-            # refined them (finer_hulls): the verdict was the conservative hulls'
-            self._fine_start = fine
-            try:
-                return solve_checked(self, spec, settings)
-            except InfeasibleError:
-                raise exc from None
-            finally:
-                del self._fine_start
+            if fine:
+                # the grid is long enough with finer hull pieces where the minimum-time
+                # solve refined them (finer_hulls): the verdict may be the hulls'
+                self._fine_start = fine
+                try:
+                    return solve_checked(self, spec, settings)
+                except InfeasibleError:
+                    pass
+                finally:
+                    del self._fine_start
+            return self._on_finer_hulls(spec, settings, exc)
+
+    def _on_finer_hulls(self, spec, settings, exc):
+        """After an "infeasible" on a fixed grid: the same problem with every position
+        and velocity hull on :data:`RETRY_HULL_PIECES` pieces per interval (fewer on
+        long grids, at most :data:`RETRY_HULL_ROWS` pieces per kind in all), whose
+        solution is returned, else ``exc`` is raised. The hulls are conservative on
+        long intervals (by up to ``|jerk| h^2 / 8`` per piece) and can empty a feasible
+        problem: a via point 7 % of the range below a position limit on 4 intervals
+        was "infeasible" on one piece per interval (a helper's test)."""
+        # not with torque limits: those decide most verdicts there, and Ipopt's proof of
+        # one on many more rows took tens of seconds in the property tests
+        if (not any(hasattr(kind, "hull_bound_intervals") for kind in self.kinds)
+                or any(kind.needs_robot for kind in self.kinds)):
+            raise exc
+        used = settings.hull_splits or self.default_hull_splits
+        pieces = max(used, min(RETRY_HULL_PIECES, RETRY_HULL_ROWS // (self.n - 1)))
+        if pieces <= used:
+            raise exc
+        try:
+            return solve_checked(self, spec, settings.replace(hull_splits=pieces))
+        except InfeasibleError:
+            raise exc from None
 
     # ------------------------------------------------------------------ minimum duration
     def _duration_matters(self):
@@ -604,6 +637,11 @@ class JerkProblem(Formulation):
         return mindur.fine_hulls_used
 
 
+#: the hull pieces per interval of the second try after a fixed grid was reported
+#: infeasible, and the most pieces per kind in all (JerkProblem._on_finer_hulls)
+RETRY_HULL_PIECES = 64
+RETRY_HULL_ROWS = 512
+
 #: the iteration cap of the minimum-time solve behind an infeasible fixed duration with
 #: torque limits
 MIN_DURATION_ITERATIONS = 150
@@ -620,9 +658,10 @@ class MinDuration(JerkProblem):
         self._base = None
         self._tg_cache = None
 
-    #: the minimum duration is asked within 1e-4: its hulls are refined until no true
-    #: peak stays more than 1e-5 below a limit where a hull holds the motion back
+    #: the minimum duration is asked within 1e-4: its hulls are refined wherever they
+    #: bind inside an interval, until a round gains less than 1e-5
     hull_gap = 1e-5
+    hull_refine_bound = True
 
     def _structure(self):
         return super()._structure() + ("min-duration",)
@@ -655,9 +694,11 @@ class MinDuration(JerkProblem):
             s = self._closed_form(T)
             if s is None or check(s, self.kinds, self.m, self._dynamics).violations():
                 return False
+            # (the velocity hulls: the closed form's positions, and their hulls, do not
+            # change with a uniform scaling of the grid)
             ev = Evaluation(s)
             return all(kind.hull_holds(ev, self.default_hull_splits) for kind in self.kinds
-                       if hasattr(kind, "hull_holds"))
+                       if kind.order == 1 and hasattr(kind, "hull_holds"))
 
         if not holds(T) and not holds(T * 1e4):
             self._tg_cache = T
@@ -675,8 +716,38 @@ class MinDuration(JerkProblem):
             for _ in range(12):
                 mid = 0.5 * (lo + T)
                 lo, T = (lo, mid) if holds(mid) else (mid, T)
+        else:
+            # a grid far longer than it needs: down to 1.05 times the duration at which
+            # the closed form's kinematic peaks reach their limits, if it holds there
+            # (from a start 4.5e4 times the minimum, 0 -> 1e-4 rad in 7.3 s, Ipopt had
+            # stopped at 5x the minimum, and at 100 s it had failed)
+            shorter = T * self._kinematic_ratio(T) * 1.05
+            if shorter < 0.5 * T and holds(shorter):
+                T = shorter
         self._tg_cache = T
         return T
+
+    def _kinematic_ratio(self, T):
+        """The factor by which duration ``T`` would bring the closed-form optimum's
+        worst velocity, acceleration or jerk peak exactly to its limit (below 1: the
+        grid is longer than the kinematic limits need)."""
+        from .check import Evaluation
+
+        s = self._closed_form(T)
+        factor = 0.0
+        if s is not None:
+            ev = Evaluation(s)
+            for kind in self.kinds:
+                if kind.order in (1, 2, 3):
+                    _, _, ratio = kind.peaks(ev)[kind.name]
+                    if kind.order == 1:  # the hulls of the first solve, not only the curve
+                        hull = np.abs(ev.hull_control_points(1, self.default_hull_splits))
+                        with np.errstate(divide="ignore", invalid="ignore"):
+                            ratio = max(ratio or 0.0, float(np.nanmax(
+                                hull.max(axis=(0, 2)) / kind.limit)))
+                    if ratio and np.isfinite(ratio):
+                        factor = max(factor, ratio ** (1.0 / kind.order))
+        return factor if factor > 0 else 1.0
 
     def _precheck_context(self):
         ctx = super()._precheck_context()
@@ -688,7 +759,17 @@ class MinDuration(JerkProblem):
         # as for time_optimal: a fixed decrease of the barrier from 0.1 first slows the
         # motion down, then takes it back in many steps
         spec = spec.with_defaults(mu_strategy="adaptive")
-        sol = solve_checked(self, spec, settings)
+        try:
+            sol = solve_checked(self, spec, settings)
+        except (InfeasibleError, SolverError) as exc:
+            # on long intervals the hulls alone can empty the problem, or leave no
+            # duration at which the first guess meets them (a via point near a position
+            # limit: Ipopt's iterates diverged): again on finer pieces everywhere. Not
+            # for an "infeasible" on many intervals, whose hulls are tight: there Ipopt
+            # took 270 s to confirm it on 3200 pieces (51 nodes)
+            if isinstance(exc, InfeasibleError) and self.n - 1 > RETRY_HULL_ROWS // 32:
+                raise
+            sol = self._on_finer_hulls(spec, settings, exc)
         return sol.duration
 
 

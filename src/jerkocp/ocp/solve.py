@@ -46,9 +46,10 @@ class SolveSettings:
         Pieces per interval of the Bernstein bounds of velocity and position (``None``:
         the problem's default, 1 on a grid, ``ceil(4 / subdivisions)`` through
         waypoints). Where a hull then holds the motion back (at its limit while the
-        true peak stays below it), that interval's hull is refined 4-fold and the
-        problem solved again, up to 256 pieces (unless ``max_refinements=0``; see
-        docs/theory.md, "Guarantees, per limit kind").
+        true peak stays more than 1e-3 below it), that interval's hull is refined
+        4-fold and the problem solved again, up to 256 pieces (unless
+        ``max_refinements=0``); a fixed grid found infeasible is tried again on 64
+        (docs/theory.md, "Guarantees, per limit kind").
     warm_start : bool
         Start from the closed-form optimum (or the problem's first guess).
     verbose : bool
@@ -264,8 +265,16 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
     x0 = None
     elapsed = built_time = 0.0
     rounds = finer_rounds = 0
+    last_f = None  # the objective before the last solve on finer hull pieces
+    kept = None  # the last solution that met every limit, before finer hull pieces
     tried = set()  # the barrier strategies of the attempts so far
     iterations = None  # of every solver call: rounds and retries
+
+    def kept_solution():
+        # a solve on finer hull pieces is an improvement only: when it fails, the
+        # solution before it stands (it met every limit)
+        return dataclasses.replace(kept, iterations=iterations, solve_time=elapsed)
+
     while True:
         t_build = time.perf_counter()
         built, lock, fresh = problem.built(spec, settings, ref)
@@ -286,6 +295,8 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         try:
             status = raise_for_status(spec, stats)
         except (InfeasibleError, SolverError) as exc:
+            if kept is not None:
+                return kept_solution()
             if problem.leave_hidden_layout():
                 # the smaller NLP (positions inside segments integrated) failed or ran
                 # past its iteration budget: the same attempt, then the others, with
@@ -319,12 +330,20 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         traj = problem.decode(built, numbers, x)
         chk = problem.check(built, numbers, x, traj, settings)
         bad = chk.violations(RTOL)
-        finer = (None if bad or finer_rounds >= MAX_FINER_ROUNDS
+        f = float(res["f"])
+        gained = last_f is None or last_f - f > problem.hull_gap * max(abs(last_f), 1e-300)
+        finer = (None if bad or not gained or finer_rounds >= MAX_FINER_ROUNDS
                  else problem.finer_hulls(ref, traj, settings))
         if finer is not None:
-            # every limit met, but a hull held the motion back: again with finer pieces
-            # there, from this result
-            ref = finer
+            # every limit met, but a hull holds the motion back: again with finer
+            # pieces there, from this result, while that gains (and in at most three
+            # times the iterations so far: a hard problem can wander on its new rows)
+            kept = problem.solution(traj, chk, res, stats, status, rounds, elapsed,
+                                    built_time, spec, method, numbers)
+            problem.fine_hulls_used = ref.fine
+            ref, last_f = finer, f
+            if spec.nlp:
+                spec = spec.with_defaults(max_iter=max(100, 3 * (iterations or 0)))
             x0 = problem.restart(built, numbers, x, chk)
             finer_rounds += 1
             continue
@@ -336,6 +355,8 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         new = None if rounds >= settings.max_refinements else problem.refine(
             ref, chk, traj, bad, settings, last=rounds + 1 == settings.max_refinements)
         if new is None:
+            if kept is not None:
+                return kept_solution()
             raise violation_error(chk, bad, rounds, status, stats)
         ref = new
         x0 = problem.restart(built, numbers, x, chk)

@@ -124,6 +124,24 @@ class TimeOptimalProblem(WaypointProblem):
                       "for the NLP")
         return ks
 
+    def _finer_for(self, ks, prob):
+        """The fastest solve's finer hull pieces (``{kind: {pieces: intervals}}``) on
+        ``ks`` intervals per segment: each interval cut in ``ks / subdivisions``, its
+        pieces shared among them (at least the smoothing problem's default)."""
+        split = ks // self.subdivisions
+        out = {}
+        for kind, groups in getattr(self, "fine_hulls_used", {}).items():
+            per = {}
+            for pieces, ivs in groups.items():
+                p = max(-(-int(pieces) // split), prob.default_hull_splits)
+                if p == prob.default_hull_splits:
+                    continue
+                sub = (np.asarray(ivs, dtype=int)[:, None] * split + np.arange(split)).ravel()
+                per.setdefault(p, []).append(sub)
+            if per:
+                out[kind] = {p: np.concatenate(v) for p, v in per.items()}
+        return out
+
     def _smoothing_problem(self, fastest):
         """The problem of the smoothing solve: this one, or with ``smooth_subdivisions``
         intervals per segment through the same (distinct) waypoints, timed from the
@@ -265,10 +283,15 @@ class TimeOptimalProblem(WaypointProblem):
         if self.slack == 0.0:
             return fastest
         prob = self._smoothing_problem(fastest)
+        # the smoothing starts on the fastest motion's finer hull pieces (finer_hulls):
+        # on the coarse ones its cap could be out of reach
+        prob._fine_start = self._finer_for(prob.subdivisions, prob)
         try:
             smooth = solve_checked(prob, spec, settings.replace(warm_start=True))
         finally:
             self._phase, self._start, self._cap = "time", None, None
+            self.__dict__.pop("_fine_start", None)
+            prob.__dict__.pop("_fine_start", None)
         # the work of both solves (the statistics stay the last solve's)
         its = [x.iterations for x in (fastest, smooth)]
         return dataclasses.replace(

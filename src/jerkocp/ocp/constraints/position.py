@@ -101,6 +101,19 @@ class PositionLimit(LimitKind):
                    & (np.nanmin(true, axis=-1) > self.lo + gap * span))
         return np.flatnonzero((top | low).any(axis=1))
 
+    def hull_bound_intervals(self, ev, splits):
+        """Intervals where a hull coefficient inside the interval (not a node value)
+        reaches a limit (within 1e-6 of the range) on ``splits`` pieces (see
+        :meth:`VelocityLimit.hull_bound_intervals`)."""
+        pts = ev.hull_control_points(0, splits)[..., 2:]  # the inner ones
+        span = np.where(np.isfinite(self.hi - self.lo), self.hi - self.lo,
+                        np.maximum(np.maximum(np.abs(self.lo), np.abs(self.hi)), 1.0))
+        span = np.where(np.isfinite(span), span, 1.0)
+        with np.errstate(invalid="ignore"):
+            held = ((pts.max(axis=-1) >= self.hi - 1e-6 * span)
+                    | (pts.min(axis=-1) <= self.lo + 1e-6 * span))
+        return np.flatnonzero(held.any(axis=1))
+
     def peaks(self, ev):
         q_all = np.concatenate([ev.node_values(0), ev.interior_extrema_position()], axis=0)
         lo_peak = np.nanmin(q_all, axis=0)

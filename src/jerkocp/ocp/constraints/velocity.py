@@ -72,6 +72,17 @@ class VelocityLimit(MagnitudeKind):
             held = (hull >= self.limit * (1 - 1e-6)) & (true < self.limit * (1 - gap))
         return np.flatnonzero(held.any(axis=1))
 
+    def hull_bound_intervals(self, ev, splits):
+        """Intervals where a hull coefficient inside the interval (not a node value) is
+        at the limit (within 1e-6 of it) on ``splits`` pieces: there the hull, which is
+        conservative, may be what holds the motion back, even where the curve touches
+        the limit too (a plateau at the limit is what the hull allows, not always what
+        the limit needs)."""
+        pts = np.abs(ev.hull_control_points(1, splits))[..., 2:]  # the inner ones
+        with np.errstate(invalid="ignore"):
+            held = pts.max(axis=-1) >= self.limit * (1 - 1e-6)
+        return np.flatnonzero(held.any(axis=1))
+
     def peaks(self, ev):
         v = np.concatenate([ev.node_values(1), ev.interior_extrema_velocity()], axis=0)
         peak = np.nanmax(np.abs(v), axis=0)
