@@ -76,11 +76,12 @@ class PositionLimit(LimitKind):
         positions that are not variables (bounded by rows, lazily)."""
         return np.flatnonzero(self._outside(ev.node_values(0), rtol).any(axis=1))
 
-    def hull_holds(self, ev, splits):
-        """Whether the hull rows on ``splits`` pieces per interval hold."""
-        pts = ev.hull_control_points(0, splits)
-        return not bool(self._outside(np.concatenate([pts.min(axis=-1), pts.max(axis=-1)]),
-                                      1e-9).any())
+    def _hull_scale(self):
+        """Per joint, what the hull tests measure positions in: the range, or with a
+        one-sided limit the bound's size (at least 1)."""
+        span = np.where(np.isfinite(self.hi - self.lo), self.hi - self.lo,
+                        np.maximum(np.maximum(np.abs(self.lo), np.abs(self.hi)), 1.0))
+        return np.where(np.isfinite(span), span, 1.0)
 
     def conservative_intervals(self, ev, splits, gap):
         """Intervals whose hull on ``splits`` pieces reaches a limit (within 1e-6 of
@@ -91,9 +92,7 @@ class PositionLimit(LimitKind):
         inner = ev.interior_extrema_position()
         ni = inner.shape[0] // 2
         true = np.concatenate([ends, inner[:ni, :, None], inner[ni:, :, None]], axis=-1)
-        span = np.where(np.isfinite(self.hi - self.lo), self.hi - self.lo,
-                        np.maximum(np.maximum(np.abs(self.lo), np.abs(self.hi)), 1.0))
-        span = np.where(np.isfinite(span), span, 1.0)
+        span = self._hull_scale()
         with np.errstate(invalid="ignore"):
             top = ((pts.max(axis=-1) >= self.hi - 1e-6 * span)
                    & (np.nanmax(true, axis=-1) < self.hi - gap * span))
@@ -106,9 +105,7 @@ class PositionLimit(LimitKind):
         reaches a limit (within 1e-6 of the range) on ``splits`` pieces (see
         :meth:`VelocityLimit.hull_bound_intervals`)."""
         pts = ev.hull_control_points(0, splits)[..., 2:]  # the inner ones
-        span = np.where(np.isfinite(self.hi - self.lo), self.hi - self.lo,
-                        np.maximum(np.maximum(np.abs(self.lo), np.abs(self.hi)), 1.0))
-        span = np.where(np.isfinite(span), span, 1.0)
+        span = self._hull_scale()
         with np.errstate(invalid="ignore"):
             held = ((pts.max(axis=-1) >= self.hi - 1e-6 * span)
                     | (pts.min(axis=-1) <= self.lo + 1e-6 * span))
