@@ -150,3 +150,22 @@ def test_min_duration_with_a_via_point_near_a_position_limit(amax, exact):
     sol = prob.solve()
     q = sol.trajectory(np.linspace(0.0, T, 40001))
     assert VIA_P[0] - 1e-9 <= q.min() and q.max() <= VIA_P[1] + 1e-9
+
+
+def test_min_duration_of_uneven_intervals_refined_to_the_end():
+    """Five uneven intervals, velocity limit only, zero end accelerations: the minimum by
+    a helper's exact LP oracle is 1.186858 s. Refining the hulls from one piece to four
+    gains nothing here (the same local optimum, 1.2006 s), from four to sixteen it
+    reaches the minimum: the minimum-time solve refines its plateaus to the end, not
+    only while a round gains. A grid 1.001 times the minimum is then solved."""
+    shape = np.array([0.0, 0.12947877572832864, 0.3436102261800507, 0.6050317955493587,
+                      0.9006565578350155, 1.0])
+    q0, q1, vmax = 0.4336542700031274, -0.3199926202001584, 0.9264687980724668
+    lim = jk.Limits(max_velocity=vmax)
+    for span in (0.6, 1.2, 4.8):
+        got = jk.JerkProblem(shape * span, q0, q1, limits=lim, a_start=0.0,
+                             a_end=0.0).min_duration()
+        assert got == pytest.approx(1.186858, rel=1e-5)
+    sol = jk.JerkProblem(shape * 1.186858 * 1.001, q0, q1, limits=lim, a_start=0.0,
+                         a_end=0.0).solve()
+    assert true_peak_velocity(sol.trajectory)[0] <= vmax * (1 + 1e-6)

@@ -659,8 +659,7 @@ class MinDuration(JerkProblem):
         self._tg_cache = None
 
     #: the minimum duration is asked within 1e-4: its hulls are refined wherever they
-    #: bind inside an interval, until a round gains less than 1e-5
-    hull_gap = 1e-5
+    #: bind inside an interval, to the end (see solve_checked)
     hull_refine_bound = True
 
     def _structure(self):

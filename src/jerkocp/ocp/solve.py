@@ -331,7 +331,10 @@ def solve_checked(problem, spec, settings, *, method="nlp"):
         chk = problem.check(built, numbers, x, traj, settings)
         bad = chk.violations(RTOL)
         f = float(res["f"])
-        gained = last_f is None or last_f - f > problem.hull_gap * max(abs(last_f), 1e-300)
+        # (the minimum-time solve behind min_duration refines its plateaus to the end: a
+        # round can gain nothing and the next one much, 1.2006 -> 1.2006 -> 1.18686 s)
+        gained = (last_f is None or problem.hull_refine_bound
+                  or last_f - f > problem.hull_gap * max(abs(last_f), 1e-300))
         finer = (None if bad or not gained or finer_rounds >= MAX_FINER_ROUNDS
                  else problem.finer_hulls(ref, traj, settings))
         if finer is not None:
