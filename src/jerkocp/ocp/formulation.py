@@ -164,9 +164,12 @@ def scale_positions(points, extra=()):
     return c, np.maximum(r, floor)
 
 
-#: the factor by which the hull pieces are refined each time, and the most pieces
+#: the factor by which the hull pieces are refined each time, the most pieces per
+#: interval, and the most per kind in all (an example's 101-node minimum-time solve,
+#: refined on every interval of its plateau, had taken 5x its time)
 HULL_SPLIT_FACTOR = 4
 MAX_HULL_SPLITS = 256
+MAX_HULL_PIECES = 2048
 
 
 class Formulation:
@@ -468,7 +471,11 @@ class Formulation:
             grow = np.concatenate(grow) if grow else np.zeros(0, dtype=int)
             if not grow.size:
                 continue
-            per[grow] = np.minimum(per[grow] * HULL_SPLIT_FACTOR, MAX_HULL_SPLITS)
+            new = per.copy()
+            new[grow] = np.minimum(per[grow] * HULL_SPLIT_FACTOR, MAX_HULL_SPLITS)
+            if new[np.asarray(hulled)].sum() > MAX_HULL_PIECES:
+                continue  # (a long grid: its intervals are short, its hulls close)
+            per = new
             fine[kind.name] = {int(p): np.flatnonzero(per == p)
                                for p in np.unique(per) if p != base}
             changed = True
