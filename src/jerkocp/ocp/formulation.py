@@ -192,8 +192,6 @@ class Formulation:
     #: bound the position and velocity hulls only on the intervals where a round finds
     #: them exceeded (long waypoint intervals: most hull rows would never be active)
     lazy_hull = False
-    #: {kind: {pieces: intervals}} of finer hulls to start from (see finer_hulls)
-    _fine_start: dict = {}
 
     # -- set by subclasses ---------------------------------------------------------
     n: int
@@ -383,9 +381,7 @@ class Formulation:
         if self.lazy_hull:
             hull = {k.name: np.zeros(0, dtype=int) for k in self.kinds
                     if type(k).violating_intervals is not LimitKind.violating_intervals}
-        # a retry after a verdict of conservative hulls starts on the finer pieces that
-        # the minimum-time solve found (JerkProblem.solve)
-        return Refinement(samples, hull, fine=dict(self._fine_start))
+        return Refinement(samples, hull)
 
     def refine(self, ref, chk, traj, bad, settings, spread=0.05, last=False):
         """The next round's :class:`Refinement` for the limits named in ``bad``, or

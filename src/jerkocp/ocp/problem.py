@@ -407,17 +407,26 @@ class JerkProblem(Formulation):
     def _stretch(self, T):
         """Factor by which to lengthen duration ``T`` so that the closed-form optimum
         meets the velocity, acceleration and jerk limits (1 when it already does)."""
+        return max(1.0, self._kinematic_ratio(T))
+
+    def _kinematic_ratio(self, T, hulls=False):
+        """The factor by which duration ``T`` would bring the closed-form optimum's
+        worst velocity, acceleration or jerk peak exactly to its limit (below 1: the
+        grid is longer than the kinematic limits need; 1 without a closed form). With
+        ``hulls``, the velocity hulls of a first solve count as peaks too."""
         s = self._closed_form(T)
-        if s is None:
-            return 1.0
-        ev = Evaluation(s)
-        factor = 1.0
-        for kind in self.kinds:
-            if kind.order in (1, 2, 3):
-                peak, limit, ratio = kind.peaks(ev)[kind.name]
-                if ratio and ratio > 1:
-                    factor = max(factor, ratio ** (1.0 / kind.order))
-        return factor
+        factor = 0.0
+        if s is not None:
+            ev = Evaluation(s)
+            for kind in self.kinds:
+                if kind.order in (1, 2, 3):
+                    _, _, ratio = kind.peaks(ev)[kind.name]
+                    if hulls and kind.order == 1:
+                        ratio = max(ratio or 0.0,
+                                    float(np.max(kind.hull_ratio(ev, self.default_hull_splits))))
+                    if ratio:
+                        factor = max(factor, ratio ** (1.0 / kind.order))
+        return factor if factor > 0 else 1.0
 
     def _guess(self, settings, sc):
         s = self._closed_form(sc.T0)
@@ -547,13 +556,10 @@ class JerkProblem(Formulation):
             if fine:
                 # the grid is long enough with finer hull pieces where the minimum-time
                 # solve refined them (finer_hulls): the verdict may be the hulls'
-                self._fine_start = fine
                 try:
-                    return solve_checked(self, spec, settings)
+                    return solve_checked(self, spec, settings, fine=fine)
                 except InfeasibleError:
                     pass
-                finally:
-                    del self._fine_start
             return self._on_finer_hulls(spec, settings, exc)
 
     def _on_finer_hulls(self, spec, settings, exc):
@@ -682,7 +688,7 @@ class MinDuration(JerkProblem):
         the solver finds another path."""
         if self._tg_cache is not None:
             return self._tg_cache
-        from .check import Evaluation, check
+        from .check import check
 
         T = self._span() * self._stretch(self._span())
 
@@ -696,8 +702,8 @@ class MinDuration(JerkProblem):
             # (the velocity hulls: the closed form's positions, and their hulls, do not
             # change with a uniform scaling of the grid)
             ev = Evaluation(s)
-            return all(kind.hull_holds(ev, self.default_hull_splits) for kind in self.kinds
-                       if kind.order == 1 and hasattr(kind, "hull_holds"))
+            return all(np.all(kind.hull_ratio(ev, self.default_hull_splits) <= 1 + 1e-9)
+                       for kind in self.kinds if kind.order == 1 and hasattr(kind, "hull_ratio"))
 
         if not holds(T) and not holds(T * 1e4):
             self._tg_cache = T
@@ -720,33 +726,11 @@ class MinDuration(JerkProblem):
             # the closed form's kinematic peaks reach their limits, if it holds there
             # (from a start 4.5e4 times the minimum, 0 -> 1e-4 rad in 7.3 s, Ipopt had
             # stopped at 5x the minimum, and at 100 s it had failed)
-            shorter = T * self._kinematic_ratio(T) * 1.05
+            shorter = T * self._kinematic_ratio(T, hulls=True) * 1.05
             if shorter < 0.5 * T and holds(shorter):
                 T = shorter
         self._tg_cache = T
         return T
-
-    def _kinematic_ratio(self, T):
-        """The factor by which duration ``T`` would bring the closed-form optimum's
-        worst velocity, acceleration or jerk peak exactly to its limit (below 1: the
-        grid is longer than the kinematic limits need)."""
-        from .check import Evaluation
-
-        s = self._closed_form(T)
-        factor = 0.0
-        if s is not None:
-            ev = Evaluation(s)
-            for kind in self.kinds:
-                if kind.order in (1, 2, 3):
-                    _, _, ratio = kind.peaks(ev)[kind.name]
-                    if kind.order == 1:  # the hulls of the first solve, not only the curve
-                        hull = np.abs(ev.hull_control_points(1, self.default_hull_splits))
-                        with np.errstate(divide="ignore", invalid="ignore"):
-                            ratio = max(ratio or 0.0, float(np.nanmax(
-                                hull.max(axis=(0, 2)) / kind.limit)))
-                    if ratio and np.isfinite(ratio):
-                        factor = max(factor, ratio ** (1.0 / kind.order))
-        return factor if factor > 0 else 1.0
 
     def _precheck_context(self):
         ctx = super()._precheck_context()

@@ -251,17 +251,20 @@ def with_hint(problem, spec, exc):
 MAX_FINER_ROUNDS = 6
 
 
-def solve_checked(problem, spec, settings, *, method="nlp"):
+def solve_checked(problem, spec, settings, *, method="nlp", fine=None):
     """Solve ``problem`` (a :class:`~jerkocp.ocp.formulation.Formulation`), check the
     result's true peaks, and while only torque is exceeded (at most
     ``settings.max_refinements`` times) add the polished peak instants to the torque
     samples and solve again from the last result. Returns a :class:`Solution`; raises
     the solver's ``InfeasibleError`` / ``SolverError``, or a ``SolverError`` naming the
-    exceeded limits."""
+    exceeded limits. ``fine``: finer hull pieces to start from (``{kind: {pieces:
+    intervals}}``, see ``Formulation.finer_hulls``)."""
     if problem.timing == FREE:
         spec = spec.with_defaults(**FREE_DURATION_OPTIONS)
     full_spec, spec = spec, problem.layout_options(spec)
     ref = problem.initial_refinement(settings)
+    if fine:
+        ref = dataclasses.replace(ref, fine=dict(fine))
     x0 = None
     elapsed = built_time = 0.0
     rounds = finer_rounds = 0

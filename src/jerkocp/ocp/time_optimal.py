@@ -246,7 +246,7 @@ class TimeOptimalProblem(WaypointProblem):
         return ("time",) if self._phase == "time" else ("jerk",)
 
     def _extra_blocks(self, tr):
-        tr.tie_durations(self.subdivisions)
+        super()._extra_blocks(tr)
         if self._phase == "jerk":
             tr.add_block("duration", "cap", ca.reshape(tr.duration(), 1, 1), None)
 
@@ -283,15 +283,13 @@ class TimeOptimalProblem(WaypointProblem):
         if self.slack == 0.0:
             return fastest
         prob = self._smoothing_problem(fastest)
-        # the smoothing starts on the fastest motion's finer hull pieces (finer_hulls):
-        # on the coarse ones its cap could be out of reach
-        prob._fine_start = self._finer_for(prob.subdivisions, prob)
         try:
-            smooth = solve_checked(prob, spec, settings.replace(warm_start=True))
+            # the smoothing starts on the fastest motion's finer hull pieces
+            # (finer_hulls): on the coarse ones its cap could be out of reach
+            smooth = solve_checked(prob, spec, settings.replace(warm_start=True),
+                                   fine=self._finer_for(prob.subdivisions, prob))
         finally:
             self._phase, self._start, self._cap = "time", None, None
-            self.__dict__.pop("_fine_start", None)
-            prob.__dict__.pop("_fine_start", None)
         # the work of both solves (the statistics stay the last solve's)
         its = [x.iterations for x in (fastest, smooth)]
         return dataclasses.replace(

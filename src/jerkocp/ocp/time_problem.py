@@ -576,6 +576,12 @@ class WaypointProblem(Formulation):
     #: other barrier strategies) run on the full layout
     _full_layout = False
 
+    def _extra_blocks(self, tr):
+        # the intervals of a segment equally long: one duration variable on the hidden
+        # layout (Transcription(tied=True)), tie rows on the full one
+        if self._tied:
+            tr.tie_durations(self.subdivisions)
+
     def _hidden_layout(self):
         """Whether this problem's NLP leaves the positions inside each segment out of its
         variables (:class:`~jerkocp.ocp.transcription.Transcription`, ``inner``): for
@@ -911,10 +917,6 @@ class TimeJerkProblem(WaypointProblem):
     @property
     def _tied(self):
         return self.equal_intervals
-
-    def _extra_blocks(self, tr):
-        if self.equal_intervals:
-            tr.tie_durations(self.subdivisions)
 
     def _structure(self):
         return super()._structure() + (self.equal_intervals,)

@@ -88,7 +88,8 @@ class PositionLimit(LimitKind):
         the range) while the true extremum on that side stays more than ``gap`` of the
         range inside it (see :meth:`VelocityLimit.conservative_intervals`)."""
         pts = ev.hull_control_points(0, splits)
-        ends = np.stack([ev.node_values(0)[:-1], ev.node_values(0)[1:]], axis=-1)
+        nodes = ev.node_values(0)
+        ends = np.stack([nodes[:-1], nodes[1:]], axis=-1)
         inner = ev.interior_extrema_position()
         ni = inner.shape[0] // 2
         true = np.concatenate([ends, inner[:ni, :, None], inner[ni:, :, None]], axis=-1)

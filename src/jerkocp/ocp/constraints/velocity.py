@@ -55,18 +55,20 @@ class VelocityLimit(MagnitudeKind):
             bad = np.nan_to_num(v) > self.limit * (1 + rtol)
         return np.flatnonzero(bad.any(axis=1))
 
-    def hull_holds(self, ev, splits):
-        """Whether the hull rows on ``splits`` pieces per interval hold."""
+    def hull_ratio(self, ev, splits):
+        """Per joint, the largest hull coefficient on ``splits`` pieces per interval
+        over the limit (the hull rows hold where it is at most 1)."""
         hull = np.abs(ev.hull_control_points(1, splits)).max(axis=(0, 2))
-        return bool(np.all(hull <= self.limit * (1 + 1e-9)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.nan_to_num(hull / self.limit, nan=0.0)
 
     def conservative_intervals(self, ev, splits, gap):
         """Intervals whose hull on ``splits`` pieces is at the limit (within 1e-6 of
         it) while the true peak stays more than ``gap`` (relative) below it: there the
         hull, not the limit, holds the motion back."""
         hull = np.abs(ev.hull_control_points(1, splits)).max(axis=-1)
-        true = np.fmax(np.maximum(np.abs(ev.node_values(1)[:-1]),
-                                  np.abs(ev.node_values(1)[1:])),
+        nodes = np.abs(ev.node_values(1))
+        true = np.fmax(np.maximum(nodes[:-1], nodes[1:]),
                        np.abs(ev.interior_extrema_velocity()))
         with np.errstate(invalid="ignore"):
             held = (hull >= self.limit * (1 - 1e-6)) & (true < self.limit * (1 - gap))
