@@ -169,3 +169,106 @@ def test_min_duration_of_uneven_intervals_refined_to_the_end():
     sol = jk.JerkProblem(shape * 1.186858 * 1.001, q0, q1, limits=lim, a_start=0.0,
                          a_end=0.0).solve()
     assert true_peak_velocity(sol.trajectory)[0] <= vmax * (1 + 1e-6)
+
+
+def least_position_excess(shape, q0, q1, lo, hi, a_zero, via, samples=200):
+    """The least ``t`` with ``lo - t <= q <= hi + t`` at ``samples`` instants per interval
+    over every cubic spline on ``shape`` at rest at both ends (zero end accelerations when
+    ``a_zero``) through ``via``, by scipy's LP; the positions of such splines do not
+    change when the grid is scaled, so ``t > 0`` proves that no duration meets the
+    limits (sampling relaxes them)."""
+    from scipy.optimize import linprog
+
+    n = shape.size - 1
+    h = np.diff(shape)
+    nv = 4 * n + 1
+
+    def row(i, s, k):
+        x = np.zeros(nv)
+        x[4 * i:4 * i + 4] = [[1, s, s * s, s**3], [0, 1, 2 * s, 3 * s * s], [0, 0, 2, 6 * s]][k]
+        return x
+
+    eq = [row(i, h[i], k) - row(i + 1, 0, k) for i in range(n - 1) for k in range(3)]
+    rhs = [0.0] * len(eq)
+    eq += [row(0, 0, 0), row(0, 0, 1), row(n - 1, h[-1], 0), row(n - 1, h[-1], 1)]
+    rhs += [q0, 0.0, q1, 0.0]
+    if a_zero:
+        eq += [row(0, 0, 2), row(n - 1, h[-1], 2)]
+        rhs += [0.0, 0.0]
+    for tv, qv in via:
+        i = min(int(np.searchsorted(shape, tv, side="right")) - 1, n - 1)
+        eq.append(row(i, tv - shape[i], 0))
+        rhs.append(qv)
+    ub, bound = [], []
+    for i in range(n):
+        for s in np.linspace(0.0, h[i], samples + 1):
+            up, down = row(i, s, 0), -row(i, s, 0)
+            up[-1] = down[-1] = -1.0
+            ub += [up, down]
+            bound += [hi, -lo]
+    cost = np.zeros(nv)
+    cost[-1] = 1.0
+    res = linprog(cost, A_ub=ub, b_ub=bound, A_eq=eq, b_eq=rhs, bounds=[(None, None)] * nv,
+                  method="highs")
+    assert res.status == 0
+    return float(res.x[-1])
+
+
+def test_no_duration_when_every_spline_breaks_a_position_limit():
+    """Zero end accelerations, a via point near the upper position limit: every spline of
+    this shape leaves the position limits by at least 0.24 rad, so no duration will do.
+    The minimum-time solve had "converged" at 1.1e9 s from a 1 s grid (and 1.1e18 s from
+    a 1e9 s one, a helper's case): its fixed end accelerations were rows ``a / s^2 = 0``,
+    which hold within Ipopt's tolerance for any ``a`` once the time scale ``s`` is large
+    (now ``a = 0``, exactly)."""
+    shape = np.array([0.0, 0.3791949843189285, 0.4703777982308168, 0.8489247319480949, 1.0])
+    q0, q1, lo, hi = 0.0, 1.1349896734588634, -0.2732601557311211, 1.2624772530347745
+    via = [(0.47209873368839095, 1.2258749268864022)]
+    assert least_position_excess(shape, q0, q1, lo, hi, True, via) > 0.24
+    lim = jk.Limits(max_velocity=1.7415538907306627, max_acceleration=2.973171594528768,
+                    max_jerk=22.85188015156939, min_position=lo, max_position=hi)
+    for span in (1.0, 1e9):
+        prob = jk.JerkProblem(shape * span, q0, q1, limits=lim, a_start=0.0, a_end=0.0,
+                              via=[(via[0][0] * span, via[0][1])])
+        with pytest.raises(jk.InfeasibleError, match="whatever the duration") as info:
+            prob.min_duration()
+        assert info.value.min_duration is None
+    with pytest.raises(jk.InfeasibleError, match="whatever the duration") as info:
+        prob.solve()
+    assert info.value.min_duration is None
+
+
+@pytest.mark.parametrize("case", ["free ends", "a_end fixed"])
+def test_min_duration_does_not_depend_on_the_grid_span(case):
+    """Two helpers' cases, velocity and position limits with a via point near a position
+    limit: from some spans the minimum came out at 1.1e12 s (free end accelerations:
+    their rows, ``a / s^2``, held for any ``a`` at large ``s``) or 0.28 % long (``a_end =
+    0``), against a helper's LP oracle (a lower bound: its limits are sampled). From every
+    span now the same minimum, within 2e-4 of the oracle, and a grid 1.001 times it is
+    solved."""
+    if case == "free ends":
+        shape = np.array([0.0, 0.2082396698566803, 0.4808014568526237, 0.5250009772950452,
+                          0.7324915816719125, 1.0])
+        lim = jk.Limits(max_velocity=1.007586036479185, min_position=-0.2408035548401944,
+                        max_position=1.274705731792535)
+        q1, via, kw, oracle = 1.2135247662814619, (0.2286280313320458, 1.2542014822736327), \
+            {}, 7.79056
+    else:
+        shape = np.array([0.0, 0.13508648947292048, 0.3111083665900607, 0.6753329995600307,
+                          0.9440112128334652, 1.0])
+        lim = jk.Limits(max_velocity=1.7185455494440771, max_jerk=25.423363820961953,
+                        min_position=-2.098140174928036, max_position=0.5416561020687584)
+        q1, via, kw, oracle = -1.829598997172837, (0.46538013623183494, -1.9918164119267097), \
+            {"a_end": 0.0}, 3.534275
+
+    def prob(T):
+        return jk.JerkProblem(shape * T, 0.0, q1, limits=lim, via=[(via[0] * T, via[1])], **kw)
+
+    got = [prob(f * oracle).min_duration() for f in (0.3, 1.0, 3.0)]
+    assert got == pytest.approx([got[2]] * 3, rel=1e-6)
+    assert oracle * (1 - 1e-5) <= got[2] <= oracle * (1 + 2e-4)
+    T = 1.001 * got[2]
+    sol = prob(T).solve()
+    assert true_peak_velocity(sol.trajectory)[0] <= lim.max_velocity * (1 + 1e-6)
+    q = sol.trajectory(np.linspace(0.0, T, 40001))
+    assert lim.min_position - 1e-9 <= q.min() and q.max() <= lim.max_position + 1e-9

@@ -604,15 +604,25 @@ class Formulation:
                 continue
             kind.transcribe(tr)
         tr.fixed_vars = []
+        col = 0  # the next node column of the "fix" parameter
         for what, nodes in self._fixed_nodes():
             order = "qva".index(what)
+            X = {"q": tr.q, "v": tr.v, "a": tr.a}[what][:, list(nodes)]
             # fixed values are equal bounds, except where they scale with a variable time
             # scale, and for the QP plugins (ProxQP treats equal bounds as two
             # inequalities and loses them; rows are exact equalities for every plugin)
-            if (self.timing == SCALED and order) or not nlp:
-                X = {"q": tr.q, "v": tr.v, "a": tr.a}[what]
-                tr.add_block("fixed", what, X[:, list(nodes)] / tr.s**order, order,
-                             fix=(what, tuple(nodes)))
+            if self.timing == SCALED and order:
+                # X = s^order x (the value in the first guess's units), not X / s^order =
+                # value: that row holds within Ipopt's tolerance for any X once s is large,
+                # and the minimum-time solve of a problem that no duration solves with its
+                # end accelerations fixed had "converged" at 1e9 s with them free
+                K = len(nodes)
+                F = ca.reshape(tr.param("fix")[col * tr.m:(col + K) * tr.m], tr.m, K)
+                tr.add_block("fixed", what, X - tr.s**order * F, order,
+                             fix=(what, tuple(nodes)), column=col)
+                col += K
+            elif not nlp:
+                tr.add_block("fixed", what, X, order, fix=(what, tuple(nodes)))
             else:
                 tr.fixed_vars.append((what, tuple(nodes)))
         self._extra_blocks(tr)
@@ -656,6 +666,7 @@ class Formulation:
         for what, nodes in tr.fixed_vars:
             idx = tr.index(what, list(nodes))
             lbx[idx] = ubx[idx] = sc.scale(np.atleast_2d(fixed[what, nodes]), "qva".index(what)).T
+        fix = np.zeros(4 * self.m)
         lbg = [np.zeros(tr.n_relations)]
         ubg = [np.zeros(tr.n_relations)]
         users = iter(built.user_rows)
@@ -666,7 +677,12 @@ class Formulation:
             elif block.kind == "tie":
                 lo = hi = np.zeros(block.size)
             elif block.kind == "fixed":
-                lo = hi = sc.scale(np.atleast_2d(fixed[block.meta["fix"]]), block.order).ravel()
+                value = sc.scale(np.atleast_2d(fixed[block.meta["fix"]]), block.order).ravel()
+                if "column" in block.meta:  # X - s^order F = 0, F in the parameters
+                    col = block.meta["column"]
+                    fix[col * self.m:col * self.m + value.size] = value
+                    value = np.zeros_like(value)
+                lo = hi = value
             elif block.kind in kinds:
                 lo, hi = scaled_bounds(block.order, *kinds[block.kind].real_bounds(block.tag),
                                        sc.c, sc.r, sc.T0)
@@ -675,7 +691,7 @@ class Formulation:
                 lo, hi = self._extra_bounds(block, sc)
             lbg.append(np.broadcast_to(lo, (block.size,)).ravel())
             ubg.append(np.broadcast_to(hi, (block.size,)).ravel())
-        p = tr.pack_params(c=sc.c, r=sc.r, T0=sc.T0, wn=sc.wn, kt=sc.kt, ku=sc.ku)
+        p = tr.pack_params(c=sc.c, r=sc.r, T0=sc.T0, wn=sc.wn, kt=sc.kt, ku=sc.ku, fix=fix)
         inputs = {"p": p, "lbx": lbx, "ubx": ubx, "lbg": np.concatenate(lbg),
                   "ubg": np.concatenate(ubg)}
         return Numbers(inputs, sc)

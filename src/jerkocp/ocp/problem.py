@@ -466,9 +466,12 @@ class JerkProblem(Formulation):
         b = self._bound
         dev = []
         x = traj.x
+        # an end acceleration's miss in the result's own time units (the first guess's
+        # would excuse any miss of a result far longer than the guess)
+        unit = sc.r / (x[-1] - x[0]) ** 2
         for key, t in (("a_start", x[0]), ("a_end", x[-1])):
             if b[key] is not None:
-                dev.append(np.abs(sc.scale(np.atleast_1d(traj(t, 2)) - b[key], 2)))
+                dev.append(np.abs(np.atleast_1d(traj(t, 2)) - b[key]) / unit)
         if self._via_times:
             tt = x[0] + (np.asarray(self._via_times) - self.times[0]) * (
                 (x[-1] - x[0]) / self._span())
@@ -595,7 +598,10 @@ class JerkProblem(Formulation):
         settings, options = split_settings(self._settings, dict(options))
         spec = SolverSpec("ipopt", options, settings.verbose)
         self.precheck_untimed()
-        return MinDuration(self).solve(spec, settings)
+        try:
+            return MinDuration(self).solve(spec, settings)
+        except InfeasibleError as exc:
+            raise _no_duration(exc) from None
 
     def precheck_untimed(self):
         """The prechecks that hold whatever the duration."""
@@ -628,10 +634,7 @@ class JerkProblem(Formulation):
         try:
             T_min = mindur.solve(spec, settings)
         except InfeasibleError as exc:
-            raise InfeasibleError(
-                "the limits admit no trajectory through these boundary values and via "
-                "points, whatever the duration", status=exc.status, stats=exc.stats) \
-                from cause
+            raise _no_duration(exc) from cause
         except SolverError:
             return
         if T_min > T * (1.0 + 1e-9):
@@ -641,6 +644,13 @@ class JerkProblem(Formulation):
                 status=None if cause is None else cause.status,
                 min_duration=T_min) from None
         return mindur.fine_hulls_used
+
+
+def _no_duration(exc):
+    """The ``InfeasibleError`` of a minimum-time solve found infeasible (``exc``)."""
+    return InfeasibleError("the limits admit no trajectory through these boundary values "
+                           "and via points, whatever the duration", status=exc.status,
+                           stats=exc.stats)
 
 
 #: the hull pieces per interval of the second try after a fixed grid was reported

@@ -52,8 +52,10 @@ import scipy.sparse as sp
 __all__ = ["Transcription", "Block", "locate", "FIXED", "SCALED", "FREE", "PARAMS"]
 
 FIXED, SCALED, FREE = "fixed", "scaled", "free"
-#: the named parameter slots (each m long, or scalar), in order
-PARAMS = (("c", "m"), ("r", "m"), ("T0", 1), ("wn", "m"), ("kt", 1), ("ku", 1))
+#: the named parameter slots (m long, a multiple of m, or scalar), in order; ``fix``: the
+#: fixed end velocities and accelerations of a scaled grid, up to four node columns
+PARAMS = (("c", "m"), ("r", "m"), ("T0", 1), ("wn", "m"), ("kt", 1), ("ku", 1),
+          ("fix", "4m"))
 
 
 def _interval_functions(m):
@@ -192,7 +194,7 @@ class Transcription:
             self.D = ca.DM(self.d_ref.reshape(1, -1))
         self.s = self.w[-1] if timing == SCALED else 1.0
         self.q, self.v, self.a = self.X[:m, :], self.X[m:2 * m, :], self.X[2 * m:, :]
-        sizes = [m if k == "m" else k for _, k in PARAMS]
+        sizes = [m if k == "m" else 4 * m if k == "4m" else k for _, k in PARAMS]
         self.p = ca.MX.sym("p", int(sum(sizes)))
         self._slots, off = {}, 0
         for (name, _), size in zip(PARAMS, sizes, strict=True):
