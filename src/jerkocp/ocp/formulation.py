@@ -807,6 +807,12 @@ class Formulation:
             waypoint_times=self._waypoint_times(traj), joint_names=names,
             dynamics=self._dynamics)
 
+    def rescue(self, traj, chk, bad, settings):
+        """After the last refinement round, whose result ``traj`` still exceeds the
+        limits named in ``bad``: a ``(trajectory, check)`` that meets them all, or
+        ``None`` (the default: the solve fails)."""
+        return None
+
     def restart(self, built, numbers, x, chk):
         """Where the next refinement round starts: the last result (the rows it adds
         may not hold there; problems with a free duration do better, see

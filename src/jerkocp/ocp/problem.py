@@ -597,6 +597,9 @@ class JerkProblem(Formulation):
         :meth:`solve`. Raises ``InfeasibleError`` when no duration meets them."""
         settings, options = split_settings(self._settings, dict(options))
         spec = SolverSpec("ipopt", options, settings.verbose)
+        if not self._duration_matters():
+            raise ValueError("without a velocity, acceleration, jerk or torque limit every "
+                             "duration meets the limits: there is no minimum duration.")
         self.precheck_untimed()
         try:
             return MinDuration(self).solve(spec, settings)
@@ -658,6 +661,14 @@ def _no_duration(exc):
 RETRY_HULL_PIECES = 64
 RETRY_HULL_ROWS = 512
 
+#: the first guess of a minimum-time solve is on the durations 2^(k / FIRST_GUESS_LATTICE)
+#: (MinDuration._feasible_duration)
+FIRST_GUESS_LATTICE = 256
+
+#: the most relative torque excess after the last refinement round that a minimum-time
+#: solve repairs by slowing its motion down (MinDuration.rescue)
+RESCUE_TORQUE_EXCESS = 1e-2
+
 #: the iteration cap of the minimum-time solve behind an infeasible fixed duration with
 #: torque limits
 MIN_DURATION_ITERATIONS = 150
@@ -692,15 +703,14 @@ class MinDuration(JerkProblem):
     def _feasible_duration(self):
         """A duration at which the unconstrained optimum meets every limit, torque
         included (an upper bound of the minimum and a feasible first guess): the
-        kinematic stretch, then doubling and bisection on the true peaks. When even the
-        slowest motion along that path breaks a torque limit (gravity alone does, at rest
-        on it), no duration makes it hold: the kinematic stretch is the first guess and
-        the solver finds another path."""
+        shortest such duration on a fixed lattice, found by doubling steps and bisection
+        on the true peaks from the kinematic stretch. When even the slowest motion along
+        that path breaks a limit (gravity alone does, at rest on it), no duration makes it
+        hold: the kinematic stretch is the first guess and the solver finds another
+        path."""
         if self._tg_cache is not None:
             return self._tg_cache
         from .check import check
-
-        T = self._span() * self._stretch(self._span())
 
         def holds(T):
             # the true peaks, and the hull rows of the first solve (conservative on long
@@ -715,30 +725,42 @@ class MinDuration(JerkProblem):
             return all(np.all(kind.hull_ratio(ev, self.default_hull_splits) <= 1 + 1e-9)
                        for kind in self.kinds if kind.order == 1 and hasattr(kind, "hull_ratio"))
 
-        if not holds(T) and not holds(T * 1e4):
-            self._tg_cache = T
-            return T
-        if not holds(T):
-            lo = T
-            for _ in range(30):
-                T *= 1.5
-                if holds(T):
-                    break
-            else:
-                self._tg_cache = T
-                return T
-            lo = T / 1.5
-            for _ in range(12):
-                mid = 0.5 * (lo + T)
-                lo, T = (lo, mid) if holds(mid) else (mid, T)
+        # The start is the shortest duration of the lattice 2^(k / FIRST_GUESS_LATTICE) at
+        # which the closed form meets every limit: the same whatever the grid's span (from
+        # the grid's own span as a start, Ipopt's minimum of a helper's case had been
+        # 0.11 % longer from 1x its minimum than from 0.3x and 3x, and 1e12 s from others).
+        # The search starts at the duration where the closed form's kinematic peaks reach
+        # their limits (the same for every span), else at the span (torque limits only).
+        span = self._span()
+        start = span * self._kinematic_ratio(span, hulls=True)
+        L = FIRST_GUESS_LATTICE
+        k = math.ceil(math.log2(start) * L)
+
+        def at(k):
+            return 2.0 ** (k / L)
+
+        if holds(at(k)):
+            good, step = k, 1  # down until it fails, then bisect
+            while step <= 64 * L and holds(at(good - step)):
+                good -= step
+                step *= 2
+            bad = good - step
         else:
-            # a grid far longer than it needs: down to 1.05 times the duration at which
-            # the closed form's kinematic peaks reach their limits, if it holds there
-            # (from a start 4.5e4 times the minimum, 0 -> 1e-4 rad in 7.3 s, Ipopt had
-            # stopped at 5x the minimum, and at 100 s it had failed)
-            shorter = T * self._kinematic_ratio(T, hulls=True) * 1.05
-            if shorter < 0.5 * T and holds(shorter):
-                T = shorter
+            bad, step = k, 1  # up until it holds (at most 2^30 times longer)
+            while step <= 30 * L and not holds(at(bad + step)):
+                bad += step
+                step *= 2
+            if step > 30 * L:
+                # no duration makes the closed form hold: even the slowest motion along
+                # its path breaks a limit (gravity alone does, at rest on it); the solver
+                # finds another path
+                self._tg_cache = start
+                return start
+            good = bad + step
+        while good - bad > 1:
+            mid = (good + bad) // 2
+            good, bad = (mid, bad) if holds(at(mid)) else (good, mid)
+        T = at(good)
         self._tg_cache = T
         return T
 
@@ -746,6 +768,54 @@ class MinDuration(JerkProblem):
         ctx = super()._precheck_context()
         ctx.timed = None
         return ctx
+
+    def rescue(self, traj, chk, bad, settings):
+        """The last round's motion slowed down uniformly until it meets the torque
+        limits, when only those are exceeded (by at most :data:`RESCUE_TORQUE_EXCESS`) and
+        every fixed end velocity and acceleration is zero (a slower copy keeps them).
+
+        A minimum-time motion rides its torque limits, and the peaks between the sampled
+        instants move from round to round: a UR5 grid of 7 nodes still exceeded them by
+        0.13 % after the fourth (a helper's case), and min_duration failed. Slowed by
+        ``k``, the torques are ``g(q) + (tau - g(q)) / k^2`` at the same positions: the
+        smallest ``k`` that meets the limits is found by bisection on the certified
+        check, and the duration it gives is that of a motion that meets every limit (an
+        upper bound of the minimum, within about half the excess of it)."""
+        from .check import check
+
+        b = self._bound
+        over = chk.ratios.get("torque", np.inf) - 1.0
+        fixed = [b[k] for k in ("v_start", "v_end", "a_start", "a_end") if b[k] is not None]
+        if (set(bad) != {"torque"} or not 0.0 < over <= RESCUE_TORQUE_EXCESS
+                or any(np.any(v != 0) for v in fixed)):
+            return None
+        c = traj.c if traj.c.ndim == 3 else traj.c[..., None]
+        x0 = traj.x[0]
+
+        def slowed(k):
+            cs = c / np.array([k**3, k**2, k, 1.0])[:, None, None]
+            if traj.c.ndim == 2:
+                cs = cs[..., 0]
+            s = ClampedCubicSpline.construct_fast(np.ascontiguousarray(cs),
+                                                  x0 + (traj.x - x0) * k, False, 0)
+            return s, check(s, self.kinds, self.m, self._dynamics, settings.check_density)
+
+        lo, hi = 1.0, 1.0 + over
+        for _ in range(8):
+            s, got = slowed(hi)
+            if not got.violations():
+                break
+            lo, hi = hi, 1.0 + 2.0 * (hi - 1.0)
+        else:
+            return None
+        while hi - lo > 1e-6 * hi:
+            mid = 0.5 * (lo + hi)
+            s_mid, got_mid = slowed(mid)
+            if got_mid.violations():
+                lo = mid
+            else:
+                hi, s, got = mid, s_mid, got_mid
+        return s, got
 
     def solve(self, spec, settings):
         """The minimum duration (s)."""

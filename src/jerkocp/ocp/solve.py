@@ -246,6 +246,10 @@ def with_hint(problem, spec, exc):
                        f"{problem._more_freedom()}", status=exc.status, stats=exc.stats)
 
 
+#: the most relative back-off of the sampled torque bound in the last two refinement
+#: rounds (solve_checked)
+LAST_ROUND_TORQUE_MARGIN = 1e-3
+
 #: the most solves on finer hull pieces after one that met every limit (each refines
 #: where a hull still holds the motion back: Formulation.finer_hulls)
 MAX_FINER_ROUNDS = 6
@@ -363,7 +367,21 @@ def solve_checked(problem, spec, settings, *, method="nlp", fine=None):
         if new is None:
             if kept is not None:
                 return kept_solution()
+            rescued = problem.rescue(traj, chk, bad, settings)
+            if rescued is not None:
+                traj, chk = rescued
+                sol = problem.solution(traj, chk, res, stats, status, rounds, elapsed,
+                                       built_time, spec, method, numbers)
+                return dataclasses.replace(sol, iterations=iterations)
             raise violation_error(chk, bad, rounds, status, stats)
         ref = new
+        over = chk.ratios.get("torque", 1.0) - 1.0
+        if "torque" in bad and rounds + 2 >= settings.max_refinements and over > 0:
+            # the last two rounds: their peak instants may again not catch the torque
+            # between them (on a UR5 grid at 1.01 times its minimum duration the peaks
+            # still exceeded the limit by 2e-5 after the fourth round, a helper's case):
+            # the sampled bound is backed off by twice what the peaks exceed it by now
+            settings = settings.replace(torque_margin=min(
+                LAST_ROUND_TORQUE_MARGIN, max(settings.torque_margin, 2.0 * over)))
         x0 = problem.restart(built, numbers, x, chk)
         rounds += 1
