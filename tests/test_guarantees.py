@@ -239,6 +239,12 @@ def test_user_constraints_are_checked_like_limits():
     (lambda: jk.minimize_jerk([0, 1, 2], -1e308, 1e308), ValueError, "`q_start` = -1e"),
     (lambda: jk.minimize_jerk([0, 1, 1], 0, 1), ValueError,
      "strictly increasing \\(entry 2 = 1.0 follows 1.0\\)"),
+    # (a NaN iteration limit had run to Maximum_Iterations_Exceeded)
+    (lambda: JerkProblem(np.linspace(0, 1, 5), 0, 1, limits=Limits(max_velocity=2.0)).solve(
+        max_iter=np.nan), ValueError, "solver option `max_iter` is NaN"),
+    # (without a limit that depends on the duration it had returned 2e-6 s)
+    (lambda: JerkProblem(np.linspace(0, 1, 5), 0, 1, limits=Limits(max_position=2.0))
+     .min_duration(), ValueError, "every duration meets the limits"),
 ])
 def test_smaller_reproducers_get_a_clear_error(make, exc, match):
     with pytest.raises(exc, match=match):
@@ -313,3 +319,46 @@ def test_min_duration_far_from_zero():
             p.solve()
         got.append(info.value.min_duration)
     assert got[0] is not None and got[1] == pytest.approx(got[0], rel=1e-6)
+
+
+def _ur5_grid(T):
+    ur5 = jk.robots.load("ur5")
+    q0 = np.array([0.0, -1.2, 1.0, -0.5, 0.3, 0.0])
+    q1 = np.array([1.5, -0.4, 0.2, -1.5, -0.8, 1.0])
+    lim = jk.Limits.from_model(ur5, max_torque=[150.0, 60.0, 40.0, 28.0, 28.0, 28.0],
+                               max_velocity=None)
+    return ur5, lim, jk.JerkProblem(np.linspace(0.0, T, 7), q0, q1, robot=ur5, limits=lim,
+                                    a_start=0.0, a_end=0.0)
+
+
+def test_a_torque_limited_grid_too_short_names_its_minimum():
+    """A helper's case: UR5, 7 nodes, torque limits. The minimum-time solve's torque
+    peaks between its sampled instants still exceeded the limits by 0.13 % after the
+    last refinement round, so a grid too short raised InfeasibleError without
+    min_duration, and min_duration() a SolverError; and grids just longer than the
+    minimum failed by 2e-5. Now: the same minimum from two spans, and the grid 1.0002
+    times as long solves, its torques within the limits by pinocchio.rnea at 20001
+    instants."""
+    got = []
+    for T in (0.3, 0.5):
+        with pytest.raises(jk.InfeasibleError, match="need at least") as info:
+            _ur5_grid(T)[2].solve()
+        got.append(info.value.min_duration)
+    assert got[0] is not None and got[1] == pytest.approx(got[0], rel=1e-6)
+    assert 0.52 < got[0] < 0.54  # (a local minimum: 0.5245 s solves too, from 8 rounds)
+    T = got[0] * 1.0002
+    ur5, lim, prob = _ur5_grid(T)
+    sol = prob.solve()
+    t = np.linspace(0.0, T, 20001)
+    q, v, a = (np.atleast_2d(sol.trajectory(t, k)) for k in range(3))
+    data = ur5.createData()
+    tau = np.array([pin.rnea(ur5, data, q[i], v[i], a[i]) for i in range(t.size)])
+    assert np.all(np.abs(tau) <= np.asarray(lim.max_torque) * (1 + 1e-6))
+
+
+def test_python_dash_m_runs_the_command_line():
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-m", "jerkocp", "--version"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip().endswith(jk.__version__)

@@ -581,7 +581,9 @@ def solve_many(problems, *, executor=None, errors="raise", progress=False, **sol
 def _infrastructure_message(exc, i, unfinished, total):
     what = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     if isinstance(exc, cf.BrokenExecutor) or type(exc).__name__ == "KilledWorker":
-        why = "a worker process died (killed, out of memory or crashed) while solving"
+        why = ("a worker process died (killed, out of memory or crashed; or it could not "
+               "start: a script that starts worker processes needs its top-level code "
+               "under `if __name__ == '__main__':`) while solving")
     else:
         why = "the batch failed on the worker side at"
     return (f"{why} problems[{i}] ({what}); {total - len(unfinished)} of {total} problems "

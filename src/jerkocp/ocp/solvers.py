@@ -198,6 +198,9 @@ class SolverSpec:
         available = ca.has_nlpsol(name) if name == "ipopt" else ca.has_conic(name)
         if not available:
             raise ValueError(f"`solver={name!r}` is not available in this CasADi build.")
+        for key, value in options.items():
+            if isinstance(value, float) and value != value:
+                raise ValueError(f"solver option `{key}` is NaN.")
         self.name = name
         self.given = dict(options)  # the caller's: the suspects when CasADi refuses one
         self.options = {**(defaults or {}), **self.given}
