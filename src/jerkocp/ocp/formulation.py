@@ -807,6 +807,10 @@ class Formulation:
             waypoint_times=self._waypoint_times(traj), joint_names=names,
             dynamics=self._dynamics)
 
+    #: whether the last two torque refinement rounds back the sampled bound off by
+    #: twice the excess still found (solve_checked)
+    last_rounds_back_off = True
+
     def rescue(self, traj, chk, bad, settings):
         """After the last refinement round, whose result ``traj`` still exceeds the
         limits named in ``bad``: a ``(trajectory, check)`` that meets them all, or

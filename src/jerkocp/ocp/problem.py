@@ -689,6 +689,9 @@ class MinDuration(JerkProblem):
     #: bind inside an interval, to the end (see solve_checked)
     hull_refine_bound = True
 
+    #: its last round is repaired by a uniform slow-down instead (rescue)
+    last_rounds_back_off = False
+
     def _structure(self):
         return super()._structure() + ("min-duration",)
 

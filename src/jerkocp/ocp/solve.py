@@ -376,11 +376,14 @@ def solve_checked(problem, spec, settings, *, method="nlp", fine=None):
             raise violation_error(chk, bad, rounds, status, stats)
         ref = new
         over = chk.ratios.get("torque", 1.0) - 1.0
-        if "torque" in bad and rounds + 2 >= settings.max_refinements and over > 0:
+        if ("torque" in bad and rounds + 2 >= settings.max_refinements and over > 0
+                and problem.last_rounds_back_off):
             # the last two rounds: their peak instants may again not catch the torque
             # between them (on a UR5 grid at 1.01 times its minimum duration the peaks
             # still exceeded the limit by 2e-5 after the fourth round, a helper's case):
             # the sampled bound is backed off by twice what the peaks exceed it by now
+            # (not in a minimum-time solve, which repairs its last round instead: there
+            # the back-off lengthened a UR5 minimum by 2.8e-4, MinDuration.rescue)
             settings = settings.replace(torque_margin=min(
                 LAST_ROUND_TORQUE_MARGIN, max(settings.torque_margin, 2.0 * over)))
         x0 = problem.restart(built, numbers, x, chk)
