@@ -220,7 +220,8 @@ def test_no_duration_when_every_spline_breaks_a_position_limit():
     The minimum-time solve had "converged" at 1.1e9 s from a 1 s grid (and 1.1e18 s from
     a 1e9 s one, a helper's case): its fixed end accelerations were rows ``a / s^2 = 0``,
     which hold within Ipopt's tolerance for any ``a`` once the time scale ``s`` is large
-    (now ``a = 0``, exactly)."""
+    (now ``a = 0``, exactly). The verdict now comes before any solve, from the linear
+    program of ``jerkocp.ocp.position_lp``, naming the joint and the excess."""
     shape = np.array([0.0, 0.3791949843189285, 0.4703777982308168, 0.8489247319480949, 1.0])
     q0, q1, lo, hi = 0.0, 1.1349896734588634, -0.2732601557311211, 1.2624772530347745
     via = [(0.47209873368839095, 1.2258749268864022)]
@@ -230,7 +231,8 @@ def test_no_duration_when_every_spline_breaks_a_position_limit():
     for span in (1.0, 1e9):
         prob = jk.JerkProblem(shape * span, q0, q1, limits=lim, a_start=0.0, a_end=0.0,
                               via=[(via[0][0] * span, via[0][1])])
-        with pytest.raises(jk.InfeasibleError, match="whatever the duration") as info:
+        with pytest.raises(jk.InfeasibleError, match="joint index 0 by at least 0.24(.|\n)*"
+                                                     "whatever the duration") as info:
             prob.min_duration()
         assert info.value.min_duration is None
     with pytest.raises(jk.InfeasibleError, match="whatever the duration") as info:

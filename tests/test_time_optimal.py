@@ -334,6 +334,32 @@ def test_no_hidden_cap_on_a_free_duration():
     assert sol.duration == pytest.approx((5 * 144 / 1e-9) ** (1 / 6), rel=1e-6)
 
 
+@pytest.mark.parametrize("span", [0.01, 1.0, 100.0])
+def test_free_duration_with_moving_ends_reaches_its_optimum(span):
+    """A weight on the duration with nonzero end velocities and accelerations (rows
+    ``X - s^k F = 0`` on the scaled grid): the optimum of ``k_T T + J(T)`` by scipy's
+    scalar minimisation over the closed form's J (no limit binds), from every span, with
+    the end states exact."""
+    from scipy.optimize import minimize_scalar
+
+    shape = np.array([0.0, 0.2, 0.45, 0.7, 0.85, 1.0])
+    ends = dict(v_start=[0.4, 0.0], v_end=[0.0, -0.2], a_start=[0.5, 0.0], a_end=[0.0, 0.1])
+    q0, q1, kT = [0.0, 0.3], [1.0, -0.5], 2.0
+
+    def cost(log_T):
+        T = np.exp(log_T)
+        return kT * T + float(np.sum(jk.minimize_jerk(shape * T, q0, q1, **ends).jerk_cost))
+
+    best = float(np.exp(minimize_scalar(cost, bracket=(-2, 2), tol=1e-12).x))
+    sol = jk.JerkProblem(shape * span, q0, q1, time_weight=kT, **ends).solve()
+    assert sol.duration == pytest.approx(best, rel=1e-8)
+    assert sol.objective == pytest.approx(cost(np.log(best)), rel=1e-10)
+    tr = sol.trajectory
+    for nu, t, want in ((1, tr.x[0], ends["v_start"]), (1, tr.x[-1], ends["v_end"]),
+                        (2, tr.x[0], ends["a_start"]), (2, tr.x[-1], ends["a_end"])):
+        np.testing.assert_allclose(tr(t, nu), want, rtol=0, atol=1e-9)
+
+
 def test_min_duration_is_tight_from_both_sides():
     t = np.linspace(0.0, 2.0, 51)
     lim = Limits(max_velocity=0.4, max_acceleration=0.5, max_jerk=2.0)

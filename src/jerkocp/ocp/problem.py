@@ -582,9 +582,13 @@ class JerkProblem(Formulation):
         pieces = max(used, min(RETRY_HULL_PIECES, RETRY_HULL_ROWS // (self.n - 1)))
         if pieces <= used:
             raise exc
+        # a rescue only: capped (on a 6-interval grid that no duration solves, Ipopt took
+        # 528 iterations and 178 s to confirm the verdict on 64 pieces), and a retry that
+        # does not converge leaves the verdict as it was
         try:
-            return solve_checked(self, spec, settings.replace(hull_splits=pieces))
-        except InfeasibleError:
+            return solve_checked(self, spec.with_defaults(max_iter=RETRY_ITERATIONS),
+                                 settings.replace(hull_splits=pieces))
+        except (InfeasibleError, SolverError):
             raise exc from None
 
     # ------------------------------------------------------------------ minimum duration
@@ -614,6 +618,42 @@ class JerkProblem(Formulation):
             ctx.dynamics = self._dynamics.at
         for kind in self.kinds:
             kind.precheck(ctx)
+        self._precheck_position_shapes()
+
+    def _precheck_position_shapes(self):
+        """Raise ``InfeasibleError`` when no spline of this grid's shape fits the position
+        limits through the via points, whatever the duration: at rest at both ends (end
+        accelerations zero or free) on at most ``position_lp.MAX_INTERVALS`` intervals,
+        by the linear program of :mod:`jerkocp.ocp.position_lp` (its limits sampled: a
+        relaxation, so a positive excess is a proof)."""
+        from .position_lp import MAX_INTERVALS, SAMPLES, least_position_excess
+
+        pos = next((k for k in self.kinds if k.name == "position"), None)
+        b = self._bound
+        if (pos is None or self._via_q is None or self.n - 1 > MAX_INTERVALS
+                or np.any(b["v_start"]) or np.any(b["v_end"])
+                or any(b[k] is not None and np.any(b[k]) for k in ("a_start", "a_end"))):
+            return
+        t0, span = self.times[0], self._span()
+        u = (self.times - t0) / span
+        via_u = (np.asarray(self._via_times) - t0) / span
+        for j in range(self.m):
+            lo, hi = pos.lo[j], pos.hi[j]
+            if not (np.isfinite(lo) or np.isfinite(hi)):
+                continue
+            rng = max(abs(b["q_end"][j] - b["q_start"][j]), float(np.ptp(self._via_q[:, j])),
+                      1e-300)
+            if np.isfinite(lo) and np.isfinite(hi):
+                rng = hi - lo
+            excess = least_position_excess(u, b["q_start"][j], b["q_end"][j],
+                                           b["a_start"] is not None, b["a_end"] is not None,
+                                           via_u, self._via_q[:, j], lo, hi)
+            if excess > 1e-6 * rng:
+                raise InfeasibleError(
+                    f"every spline of this grid's shape through the via points leaves the "
+                    f"position limits of joint index {j} by at least {excess:.4g} rad (a "
+                    f"linear program on {SAMPLES} instants per interval): the limits admit "
+                    f"no trajectory, whatever the duration")
 
     def _raise_if_too_short(self, spec, settings, cause=None):
         """Raise ``InfeasibleError`` with ``min_duration`` when the grid is shorter than
@@ -660,6 +700,9 @@ def _no_duration(exc):
 #: infeasible, and the most pieces per kind in all (JerkProblem._on_finer_hulls)
 RETRY_HULL_PIECES = 64
 RETRY_HULL_ROWS = 512
+
+#: the iteration cap of that second try (unless the caller set ``max_iter``)
+RETRY_ITERATIONS = 150
 
 #: the first guess of a minimum-time solve is on the durations 2^(k / FIRST_GUESS_LATTICE)
 #: (MinDuration._feasible_duration)
