@@ -463,6 +463,10 @@ def test_a_stop_on_free_durations_says_what_may_help(monkeypatch):
                        r"Maximum_Iterations_Exceeded\)$") as got:
         TimeJerkProblem(wp, time_weight=1.0).solve()
     assert got.value.status == "Maximum_Iterations_Exceeded"
+    # tied intervals: freeing them may help too (a fuzz case solved only free)
+    with pytest.raises(SolverError, match=r"raise `subdivisions`, free each interval's "
+                       r"duration \(`equal_intervals=False`\), or free `a_start`"):
+        TimeJerkProblem(wp, time_weight=1.0, subdivisions=3).solve()
     with pytest.raises(SolverError, match=r"^Ipopt did not converge \(solver status"):
         TimeJerkProblem(wp, time_weight=1.0).solve(max_iter=5)
 

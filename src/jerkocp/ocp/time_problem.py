@@ -921,6 +921,13 @@ class TimeJerkProblem(WaypointProblem):
     def _structure(self):
         return super()._structure() + (self.equal_intervals,)
 
+    def _more_freedom(self):
+        if self.equal_intervals and self.subdivisions > 1:
+            # (a helper's fuzz: one problem solved with free intervals only)
+            return ("raise `subdivisions`, free each interval's duration "
+                    "(`equal_intervals=False`), or free `a_start` / `a_end`")
+        return super()._more_freedom()
+
     def _scaling(self, settings):
         # the units come from the problem, not from where the caller starts: scaled by
         # the J of a start far from the optimum (initial_times [0, 0.001, 0.002] through
