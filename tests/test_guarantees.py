@@ -245,6 +245,17 @@ def test_user_constraints_are_checked_like_limits():
     # (without a limit that depends on the duration it had returned 2e-6 s)
     (lambda: JerkProblem(np.linspace(0, 1, 5), 0, 1, limits=Limits(max_position=2.0))
      .min_duration(), ValueError, "every duration meets the limits"),
+    # (limits that hold however short the grid: it had returned 1e-65 s)
+    (lambda: JerkProblem(np.linspace(0, 1, 11), 0, 0, 1.0, 0.0,
+                         limits=Limits(max_velocity=2.0)).min_duration(), ValueError,
+     "however short it is .* no minimum duration"),
+    (lambda: JerkProblem(np.linspace(0, 1, 5), 0, 1, limits=Limits(max_velocity=2.0)).solve(
+        max_iter=np.inf), ValueError, r"`max_iter` must be an integer in \[0, 2\^31\)"),
+    (lambda: JerkProblem(np.linspace(0, 1, 5), 0, 1, limits=Limits(max_velocity=2.0)).solve(
+        max_iter=2**31), ValueError, "`max_iter` must be an integer"),
+    # (equal steps had been blamed: "the grid's steps differ 1-fold")
+    (lambda: jk.minimize_jerk(np.linspace(0, 1e5, 4), 0, 1, a_start=1.0, a_end=1.0),
+     ValueError, "fixed end accelerations times T\\^2 reach 1e\\+10 rad"),
 ])
 def test_smaller_reproducers_get_a_clear_error(make, exc, match):
     with pytest.raises(exc, match=match):

@@ -274,3 +274,26 @@ def test_min_duration_does_not_depend_on_the_grid_span(case):
     assert true_peak_velocity(sol.trajectory)[0] <= lim.max_velocity * (1 + 1e-6)
     q = sol.trajectory(np.linspace(0.0, T, 40001))
     assert lim.min_position - 1e-9 <= q.min() and q.max() <= lim.max_position + 1e-9
+
+
+def test_min_duration_with_a_moving_start_does_not_depend_on_the_span():
+    """A moving start changes the closed form's shape with the duration: the first
+    guess's search started from one step of the grid's own span, and from 1000 times
+    the minimum a helper's case came out 80 % long (5.173 s) or failed after a minute.
+    Against the helper's LP oracle (a lower bound), 2.867848 s."""
+    u = np.array([0.0, 0.16590474728345547, 0.233405328723982, 0.4171285798304373,
+                  0.5679641632139184, 0.6209458799781136, 0.6818500753891267, 1.0])
+    lim = jk.Limits(max_velocity=0.9057332846817459, max_acceleration=0.8300393039823694,
+                    max_jerk=24.4167787222796, min_position=0.2630650355849013,
+                    max_position=2.0520485787854446)
+    oracle = 2.867848
+
+    def prob(T):
+        return jk.JerkProblem(u * T, 0.3881357647151733, 1.7764363393177687,
+                              0.45403371342897103, 0.0, limits=lim, a_start=0.0,
+                              via=[(0.5706136759280298 * T, 1.1574083104539106)])
+
+    got = [prob(f * oracle).min_duration() for f in (1.0, 1000.0, 3000.0)]
+    assert got == pytest.approx([got[0]] * 3, rel=1e-8)
+    assert oracle * (1 - 1e-5) <= got[0] <= oracle * (1 + 1e-4)
+

@@ -348,10 +348,18 @@ def minimize_jerk(times, q_start, q_end, v_start=0.0, v_end=0.0, a_start=None, a
     err = _end_error(t, last, v)
     if not err <= 1e-6:
         ratio = float(np.max(np.diff(t)) / np.min(np.diff(t)))
+        T = float(t[-1] - t[0])
+        acc = max([float(np.max(np.abs(v[k]))) * T * T for k in ("a_start", "a_end")
+                   if v[k] is not None], default=0.0)
+        # (the causes: uneven steps, or fixed end accelerations held over a long grid,
+        # a T^2 far above the positions; a helper's equal steps had been blamed)
+        why = (f"fixed end accelerations times T^2 reach {acc:.3g} rad, far beyond the "
+               "positions: a shorter grid or smaller end accelerations"
+               if acc > 1e4 * (1.0 + float(np.max(np.abs(np.r_[v["q_start"], v["q_end"]]))))
+               else f"its steps differ {ratio:.3g}-fold: steps within ~1e4 of each other")
         raise ValueError(
-            f"the grid's steps differ {ratio:.3g}-fold: the optimum's end conditions come "
-            f"out only to {err:.2g} of the motion's scale; use steps within ~1e4 of each "
-            "other here")
+            f"the optimum's end conditions come out only to {err:.2g} of the motion's scale "
+            f"on this grid ({why} are better conditioned).")
     return ClampedCubicSpline.construct_fast(c[..., 0] if jd.scalar else c, t, False, 0)
 
 

@@ -602,13 +602,18 @@ class JerkProblem(Formulation):
         settings, options = split_settings(self._settings, dict(options))
         spec = SolverSpec("ipopt", options, settings.verbose)
         if not self._duration_matters():
-            raise ValueError("without a velocity, acceleration, jerk or torque limit every "
-                             "duration meets the limits: there is no minimum duration.")
+            raise ValueError("min_duration times the velocity, acceleration, jerk and torque "
+                             "limits (not rows of `subject_to`): without one every duration "
+                             "meets the limits, and there is no minimum duration.")
         self.precheck_untimed()
         try:
             return MinDuration(self).solve(spec, settings)
         except InfeasibleError as exc:
             raise _no_duration(exc) from None
+        except NoMinimumDuration as exc:
+            raise ValueError(f"the limits hold on this grid's shape however short it is "
+                             f"({exc.args[0]:.3g} s tried): there is no minimum duration.") \
+                from None
 
     def precheck_untimed(self):
         """The prechecks that hold whatever the duration."""
@@ -678,8 +683,8 @@ class JerkProblem(Formulation):
             T_min = mindur.solve(spec, settings)
         except InfeasibleError as exc:
             raise _no_duration(exc) from cause
-        except SolverError:
-            return
+        except (SolverError, NoMinimumDuration):
+            return  # (no minimum: the duration is not what the verdict is about)
         if T_min > T * (1.0 + 1e-9):
             why = "" if cause is None or cause.status else f"{str(cause).rstrip('.')}: "
             raise InfeasibleError(
@@ -687,6 +692,12 @@ class JerkProblem(Formulation):
                 status=None if cause is None else cause.status,
                 min_duration=T_min) from None
         return mindur.fine_hulls_used
+
+
+class NoMinimumDuration(Exception):
+    """The closed form meets every limit however short the grid: the durations that
+    meet the limits have no minimum (their infimum is 0). ``args[0]``: the shortest
+    duration tried."""
 
 
 def _no_duration(exc):
@@ -703,6 +714,10 @@ RETRY_HULL_ROWS = 512
 
 #: the iteration cap of that second try (unless the caller set ``max_iter``)
 RETRY_ITERATIONS = 150
+
+#: the most steps towards the duration at which the closed form's kinematic peaks reach
+#: their limits (MinDuration._feasible_duration)
+KINEMATIC_STEPS = 30
 
 #: the first guess of a minimum-time solve is on the durations 2^(k / FIRST_GUESS_LATTICE)
 #: (MinDuration._feasible_duration)
@@ -777,8 +792,16 @@ class MinDuration(JerkProblem):
         # 0.11 % longer from 1x its minimum than from 0.3x and 3x, and 1e12 s from others).
         # The search starts at the duration where the closed form's kinematic peaks reach
         # their limits (the same for every span), else at the span (torque limits only).
-        span = self._span()
-        start = span * self._kinematic_ratio(span, hulls=True)
+        # At rest at both ends one step finds it (the peaks scale as powers of the
+        # duration); with a moving end the closed form's shape changes with the duration,
+        # and the step is repeated (from 1000 times a helper's minimum, one step had left
+        # Ipopt to end 80 % long, or to fail after a minute)
+        start = self._span()
+        for _ in range(KINEMATIC_STEPS):
+            ratio = self._kinematic_ratio(start, hulls=True)
+            start *= ratio
+            if abs(ratio - 1.0) < 1e-6:
+                break
         L = FIRST_GUESS_LATTICE
         k = math.ceil(math.log2(start) * L)
 
@@ -787,7 +810,13 @@ class MinDuration(JerkProblem):
 
         if holds(at(k)):
             good, step = k, 1  # down until it fails, then bisect
-            while step <= 64 * L and holds(at(good - step)):
+            while holds(at(good - step)):
+                if step > 20 * L:
+                    # it holds 2^-32 times as fast as the kinematic peaks need (their
+                    # limits are reached within a small factor of the minimum): the limits
+                    # ask for no time (a motion from rest back to where it started; a
+                    # start velocity within the velocity limit and no acceleration limit)
+                    raise NoMinimumDuration(at(good))
                 good -= step
                 step *= 2
             bad = good - step

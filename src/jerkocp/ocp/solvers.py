@@ -11,6 +11,7 @@ import threading
 from collections import OrderedDict
 
 import casadi as ca
+import numpy as np
 
 from ..exceptions import InfeasibleError, SolverError
 
@@ -201,6 +202,13 @@ class SolverSpec:
         for key, value in options.items():
             if isinstance(value, float) and value != value:
                 raise ValueError(f"solver option `{key}` is NaN.")
+            numeric = isinstance(value, (int, float, np.integer, np.floating))
+            if str(key).endswith("max_iter") and numeric and not (
+                    isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+                    and 0 <= value < 2**31):
+                # (inf had run no iteration, and 2**31 wrapped round in Ipopt)
+                raise ValueError(f"solver option `{key}` must be an integer in [0, 2^31), "
+                                 f"got {value!r}.")
         self.name = name
         self.given = dict(options)  # the caller's: the suspects when CasADi refuses one
         self.options = {**(defaults or {}), **self.given}
