@@ -250,7 +250,7 @@ def test_user_constraints_are_checked_like_limits():
                          limits=Limits(max_velocity=2.0)).min_duration(), ValueError,
      "however short it is .* no minimum duration"),
     (lambda: JerkProblem(np.linspace(0, 1, 5), 0, 1, limits=Limits(max_velocity=2.0)).solve(
-        max_iter=np.inf), ValueError, r"`max_iter` must be an integer in \[0, 2\^31\)"),
+        max_iter=np.inf), ValueError, r"`max_iter` must be an integer in \[0, 2147483647\]"),
     (lambda: JerkProblem(np.linspace(0, 1, 5), 0, 1, limits=Limits(max_velocity=2.0)).solve(
         max_iter=2**31), ValueError, "`max_iter` must be an integer"),
     # (equal steps had been blamed: "the grid's steps differ 1-fold")
@@ -373,3 +373,25 @@ def test_python_dash_m_runs_the_command_line():
     out = subprocess.run([sys.executable, "-m", "jerkocp", "--version"], capture_output=True,
                          text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip().endswith(jk.__version__)
+
+
+@pytest.mark.parametrize("options, match", [
+    (dict(tol=-1.0), "`tol` must be a finite number > 0, got -1.0"),
+    (dict(tol=np.inf), "`tol` must be a finite number > 0"),
+    (dict(mu_init=np.inf), "`mu_init` must be a finite number > 0"),
+    (dict(max_wall_time=True), "`max_wall_time` must be a finite number > 0, got True"),
+    (dict(print_level=2**31), r"`print_level` must be an integer in \[0, 12\]"),
+    (dict(print_level=3.5), r"`print_level` must be an integer in \[0, 12\]"),
+    (dict(**{"resto.max_iter": -1}), r"`resto.max_iter` must be an integer"),
+])
+def test_bad_ipopt_option_values_are_refused_before_ipopt_prints(capfd, options, match):
+    """Ipopt printed a refused value's "is not a valid setting" block on stdout before the
+    ValueError, wrapped 2^31 round, and ran an infinite barrier start into NaNs (a
+    helper's cases); None is "not set", as for the library's own arguments."""
+    prob = JerkProblem(np.linspace(0, 1, 5), 0, 1, limits=Limits(max_velocity=2.0))
+    with pytest.raises(ValueError, match=match):
+        prob.solve(**options)
+    assert prob.solve(print_level=None, max_iter=None).status == "Solve_Succeeded"
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+

@@ -650,10 +650,13 @@ class JerkProblem(Formulation):
                       1e-300)
             if np.isfinite(lo) and np.isfinite(hi):
                 rng = hi - lo
-            excess = least_position_excess(u, b["q_start"][j], b["q_end"][j],
+            # (about the start: positions far from zero round at their own scale)
+            c = b["q_start"][j]
+            excess = least_position_excess(u, 0.0, b["q_end"][j] - c,
                                            b["a_start"] is not None, b["a_end"] is not None,
-                                           via_u, self._via_q[:, j], lo, hi)
-            if excess > 1e-6 * rng:
+                                           via_u, self._via_q[:, j] - c, lo - c, hi - c)
+            big = max(abs(c), *(abs(x) for x in (lo, hi) if np.isfinite(x)))
+            if excess > 1e-6 * rng + 1e3 * np.finfo(float).eps * big:
                 raise InfeasibleError(
                     f"every spline of this grid's shape through the via points leaves the "
                     f"position limits of joint index {j} by at least {excess:.4g} rad (a "

@@ -173,6 +173,33 @@ def solver_errors(spec):
         raise SolverError(f"{spec.name} failed: {reason}", status="exception") from None
 
 
+#: Ipopt's options that take a number > 0, and those that take an integer in a range
+#: (checked before Ipopt sees them: Ipopt prints a refused value on stdout, wraps 2^31
+#: round, and runs no iteration at max_iter=inf)
+_IPOPT_POSITIVE = {"tol", "acceptable_tol", "constr_viol_tol", "dual_inf_tol",
+                   "compl_inf_tol", "acceptable_constr_viol_tol", "acceptable_dual_inf_tol",
+                   "acceptable_compl_inf_tol", "mu_init", "mu_min", "max_wall_time",
+                   "max_cpu_time", "bound_push", "bound_frac", "bound_relax_factor"}
+_IPOPT_INTEGER = {"max_iter": (0, 2**31 - 1), "acceptable_iter": (0, 2**31 - 1),
+                  "print_level": (0, 12)}
+
+
+def _check_ipopt_option(key, value):
+    flag = isinstance(value, (bool, np.bool_))
+    real = isinstance(value, (int, float, np.integer, np.floating)) and not flag
+    if not (real or flag):
+        return  # (strings and the like: CasADi names the type mismatch)
+    base = key.rsplit(".", 1)[-1]  # ("resto.max_iter": the restoration phase's)
+    if base in _IPOPT_INTEGER:
+        lo, hi = _IPOPT_INTEGER[base]
+        if not (real and float(value).is_integer() and lo <= value <= hi
+                and isinstance(value, (int, np.integer))):
+            raise ValueError(f"solver option `{key}` must be an integer in [{lo}, {hi}], "
+                             f"got {value!r}.")
+    elif base in _IPOPT_POSITIVE and not (real and np.isfinite(value) and value > 0):
+        raise ValueError(f"solver option `{key}` must be a finite number > 0, got {value!r}.")
+
+
 def _merge(base, extra):
     out = dict(base)
     for k, v in extra.items():
@@ -199,16 +226,13 @@ class SolverSpec:
         available = ca.has_nlpsol(name) if name == "ipopt" else ca.has_conic(name)
         if not available:
             raise ValueError(f"`solver={name!r}` is not available in this CasADi build.")
+        # an option set to None is not set (as the library's own arguments)
+        options = {k: v for k, v in options.items() if v is not None}
         for key, value in options.items():
             if isinstance(value, float) and value != value:
                 raise ValueError(f"solver option `{key}` is NaN.")
-            numeric = isinstance(value, (int, float, np.integer, np.floating))
-            if str(key).endswith("max_iter") and numeric and not (
-                    isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-                    and 0 <= value < 2**31):
-                # (inf had run no iteration, and 2**31 wrapped round in Ipopt)
-                raise ValueError(f"solver option `{key}` must be an integer in [0, 2^31), "
-                                 f"got {value!r}.")
+            if name == "ipopt":
+                _check_ipopt_option(str(key), value)
         self.name = name
         self.given = dict(options)  # the caller's: the suspects when CasADi refuses one
         self.options = {**(defaults or {}), **self.given}
