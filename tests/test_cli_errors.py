@@ -381,7 +381,8 @@ CASES = [
          r"p.yaml: field `solver_options`: `solver='ipopt'` does not accept the options "
          r"given \(`foo`\)", prob(GOOD + "solver_options: {foo: 1}\n"), sub=True),
     Case("solver-options-bad-value", plan(),
-         r"field `solver_options`: .*\(`max_wall_time`\)",
+         r"field `solver_options`: solver option `max_wall_time` must be a finite number "
+         r"> 0, got -1\.",
          prob(GOOD + "solver_options: {max_wall_time: -1}\n"), sub=True),
     Case("solver-stops", plan(),
          r"p.yaml: no plan: Ipopt did not converge \(solver status: "
