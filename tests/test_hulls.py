@@ -297,3 +297,20 @@ def test_min_duration_with_a_moving_start_does_not_depend_on_the_span():
     assert got == pytest.approx([got[0]] * 3, rel=1e-8)
     assert oracle * (1 - 1e-5) <= got[0] <= oracle * (1 + 1e-4)
 
+
+
+@pytest.mark.parametrize("scale, offset", [(1.0, 0.0), (1e-6, 0.0), (1e3, 1e4)])
+def test_position_program_is_well_scaled(scale, offset):
+    """A helper's case: 22 equal intervals, zero end accelerations, a via point 1e-3 rad
+    inside the lower limit. In the powers of ``t - t_i`` HiGHS failed at unit scale (no
+    proof) and solved it at 1e3; on each interval's own time in [0, 1], about the start
+    and in the positions' units, it gives the same excess at every scale and offset,
+    near the helper's interior-point answer, 7.7026 rad."""
+    from jerkocp.ocp.position_lp import least_position_excess as program
+
+    u = np.linspace(0.0, 1.0, 23)
+    q0, q1, vt, vq = 0.20319687, -0.5503706, 0.03403283, -0.99034745
+    lo, hi = -0.99134745, 0.30319687
+    got = program(u, offset + scale * q0, offset + scale * q1, True, True, [vt],
+                  [offset + scale * vq], offset + scale * lo, offset + scale * hi) / scale
+    assert got == pytest.approx(7.7023, rel=1e-4)

@@ -639,9 +639,6 @@ class JerkProblem(Formulation):
                 or np.any(b["v_start"]) or np.any(b["v_end"])
                 or any(b[k] is not None and np.any(b[k]) for k in ("a_start", "a_end"))):
             return
-        t0, span = self.times[0], self._span()
-        u = (self.times - t0) / span
-        via_u = (np.asarray(self._via_times) - t0) / span
         for j in range(self.m):
             lo, hi = pos.lo[j], pos.hi[j]
             if not (np.isfinite(lo) or np.isfinite(hi)):
@@ -650,11 +647,11 @@ class JerkProblem(Formulation):
                       1e-300)
             if np.isfinite(lo) and np.isfinite(hi):
                 rng = hi - lo
-            # (about the start: positions far from zero round at their own scale)
             c = b["q_start"][j]
-            excess = least_position_excess(u, 0.0, b["q_end"][j] - c,
+            excess = least_position_excess(self.times, c, b["q_end"][j],
                                            b["a_start"] is not None, b["a_end"] is not None,
-                                           via_u, self._via_q[:, j] - c, lo - c, hi - c)
+                                           self._via_times, self._via_q[:, j], lo, hi)
+            # (positions far from zero round at their own scale)
             big = max(abs(c), *(abs(x) for x in (lo, hi) if np.isfinite(x)))
             if excess > 1e-6 * rng + 1e3 * np.finfo(float).eps * big:
                 raise InfeasibleError(
