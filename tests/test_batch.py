@@ -315,6 +315,20 @@ def test_dask_identical_to_serial(dask_client):
     assert_same_error(ref[-1], err.value)
 
 
+@pytest.mark.slow
+def test_dask_batches_in_a_row_with_a_robot(dask_client):
+    """Each batch scatters its robot under keys of its own: under the robot's key of the
+    batch before, while the scheduler was still releasing it, about one batch in 40
+    (1 of 25, 1 of 80 and once in CI) had its tasks cancelled for "lost dependencies";
+    0 of 105 with its own keys."""
+    probs = [torque_problem(), kinematic(3)]
+    ref = serial(probs)
+    for _ in range(40):
+        got = within(120, jk.solve_many, probs, executor=dask_client)
+        for a, b in zip(ref, got, strict=True):
+            assert_same(a, b)
+
+
 def test_dask_worker_killed_mid_batch_completes(dask_client, tmp_path):
     killer = KillsItsWorker(T, [0.0, 0.1], [0.5, 0.6], limits=LIM)
     killer.marker = str(tmp_path / "killed-once")

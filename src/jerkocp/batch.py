@@ -368,9 +368,13 @@ class _DaskBackend:
         self.batch = batch
         self.robots = {}
         if records:
-            keyed = {f"jerkocp-robot-{k}": r for k, r in records.items()}
+            # keys of this batch's own: a robot scattered under the key of the batch
+            # before, while the scheduler was still releasing that key, cancelled the new
+            # batch's tasks ("lost dependencies", once in CI on two batches in a row)
+            prefix = f"jerkocp-robot-{batch}-"
+            keyed = {prefix + k: r for k, r in records.items()}
             futs = client.scatter(keyed, broadcast=True)
-            self.robots = {k[len("jerkocp-robot-"):]: f for k, f in futs.items()}
+            self.robots = {k[len(prefix):]: f for k, f in futs.items()}
 
     def robot_arg(self, key):
         return None if key is None else self.robots[key]
