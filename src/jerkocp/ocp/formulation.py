@@ -607,7 +607,7 @@ class Formulation:
         col = 0  # the next node column of the "fix" parameter
         for what, nodes in self._fixed_nodes():
             order = "qva".index(what)
-            X = {"q": tr.q, "v": tr.v, "a": tr.a}[what][:, list(nodes)]
+            X = {"q": tr.q, "v": tr.v, "a": tr.a}[what]
             # fixed values are equal bounds, except where they scale with a variable time
             # scale, and for the QP plugins (ProxQP treats equal bounds as two
             # inequalities and loses them; rows are exact equalities for every plugin)
@@ -618,11 +618,11 @@ class Formulation:
                 # end accelerations fixed had "converged" at 1e9 s with them free
                 K = len(nodes)
                 F = ca.reshape(tr.param("fix")[col * tr.m:(col + K) * tr.m], tr.m, K)
-                tr.add_block("fixed", what, X - tr.s**order * F, order,
+                tr.add_block("fixed", what, X[:, list(nodes)] - tr.s**order * F, order,
                              fix=(what, tuple(nodes)), column=col)
                 col += K
             elif not nlp:
-                tr.add_block("fixed", what, X, order, fix=(what, tuple(nodes)))
+                tr.add_block("fixed", what, X[:, list(nodes)], order, fix=(what, tuple(nodes)))
             else:
                 tr.fixed_vars.append((what, tuple(nodes)))
         self._extra_blocks(tr)

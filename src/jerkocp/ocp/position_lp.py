@@ -98,6 +98,8 @@ def least_position_excess(u, q0, q1, a_start_zero, a_end_zero, via_u, via_q, lo,
     res = linprog(cost, A_ub=np.vstack(ub), b_ub=np.concatenate(bound),
                   A_eq=np.vstack(eq), b_eq=np.concatenate(rhs),
                   bounds=[(None, None)] * nv, method="highs")
-    if res.status != 0:  # (the equalities alone cannot be inconsistent here)
+    # HiGHS failed, or the equalities contradict each other (two via points at one
+    # instant): no proof either way
+    if res.status != 0:
         return -np.inf
     return float(res.x[-1]) * unit

@@ -643,11 +643,9 @@ class JerkProblem(Formulation):
             lo, hi = pos.lo[j], pos.hi[j]
             if not (np.isfinite(lo) or np.isfinite(hi)):
                 continue
-            rng = max(abs(b["q_end"][j] - b["q_start"][j]), float(np.ptp(self._via_q[:, j])),
-                      1e-300)
-            if np.isfinite(lo) and np.isfinite(hi):
-                rng = hi - lo
             c = b["q_start"][j]
+            rng = hi - lo if np.isfinite(hi - lo) else max(
+                abs(b["q_end"][j] - c), float(np.ptp(self._via_q[:, j])), 1e-300)
             excess = least_position_excess(self.times, c, b["q_end"][j],
                                            b["a_start"] is not None, b["a_end"] is not None,
                                            self._via_times, self._via_q[:, j], lo, hi)

@@ -192,8 +192,7 @@ def _check_ipopt_option(key, value):
     base = key.rsplit(".", 1)[-1]  # ("resto.max_iter": the restoration phase's)
     if base in _IPOPT_INTEGER:
         lo, hi = _IPOPT_INTEGER[base]
-        if not (real and float(value).is_integer() and lo <= value <= hi
-                and isinstance(value, (int, np.integer))):
+        if not (isinstance(value, (int, np.integer)) and not flag and lo <= value <= hi):
             raise ValueError(f"solver option `{key}` must be an integer in [{lo}, {hi}], "
                              f"got {value!r}.")
     elif base in _IPOPT_POSITIVE and not (real and np.isfinite(value) and value > 0):
