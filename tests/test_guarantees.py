@@ -22,8 +22,10 @@ from jerkocp import InfeasibleError, JerkProblem, Limits
 
 def test_ctrl_c_during_a_solve_is_a_keyboard_interrupt():
     """SIGINT while Ipopt iterates propagates as KeyboardInterrupt (not a SolverError
-    that a retry loop would catch), promptly, and the problem still solves after."""
-    t = np.linspace(0.0, 2.0, 2001)
+    that a retry loop would catch), promptly, and the problem still solves after. (On
+    2001 nodes the interrupted solve took 0.2 s on a quiet machine, as long as the timer:
+    it finished first; 6001 nodes take 0.67 s.)"""
+    t = np.linspace(0.0, 2.0, 6001)
     prob = JerkProblem(t, 0.2, 0.8, limits=Limits(max_velocity=0.4, max_acceleration=0.9))
     first = prob.solve()  # built: the next solve is Ipopt's iterations only
     prob.set_boundary(q_end=0.79)
